@@ -1,0 +1,1 @@
+"""scenes layer (see DESIGN.md)."""

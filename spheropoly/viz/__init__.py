@@ -1,0 +1,1 @@
+"""Pictures: shape previews, silo snapshots and plots (matplotlib, Agg backend)."""
