@@ -69,8 +69,8 @@ def _single_polygon(geom, source, what="geometry"):
 
 
 def _read_points_text(path):
-    text = path.read_text()
-    delimiter = "," if "," in text else None
+    data_lines = [ln for ln in path.read_text().splitlines() if not ln.lstrip().startswith("#")]
+    delimiter = "," if any("," in ln for ln in data_lines) else None
     try:
         pts = np.loadtxt(path, delimiter=delimiter, comments="#", ndmin=2)
     except ValueError as exc:
@@ -141,7 +141,9 @@ def _read_mesh(path, mesh_mode, mesh_normal):
 
         geom = tpoly.projected(mesh, normal=normal, rpad=0.0, apad=0.0)
     elif mesh_mode == "section":
-        section = mesh.section(plane_normal=normal, plane_origin=mesh.centroid)
+        # through the centre of mass of the solid (of the surface if the mesh is not closed)
+        origin = mesh.center_mass if mesh.is_volume else mesh.centroid
+        section = mesh.section(plane_normal=normal, plane_origin=origin)
         if section is None:
             raise OutlineFileError(f"{path}: the plane through the centroid with normal "
                                    f"{normal.tolist()} does not cut the mesh; pick another normal")

@@ -186,15 +186,15 @@ def _clean_vertices(vertices, source):
                              f"the same {v[i].tolist()}: remove the repeated point")
     if len(v) >= 3:
         ring = shapely.LinearRing(v)
+        scale = float(np.ptp(v, axis=0).max())
+        spread = np.linalg.svd(v - v.mean(axis=0), compute_uv=False)
+        if spread[-1] <= 1e-12 * scale:  # all points on one line
+            raise ShapeError(f"{where(source, 'vertices')}the polygon has zero area "
+                             "(all points on a line); use pill() for a segment or add width")
         if not ring.is_simple:
             raise ShapeError(f"{where(source, 'vertices')}the outline crosses itself "
                              f"({shapely.is_valid_reason(shapely.Polygon(v))}); "
                              "reorder the points so that the boundary does not intersect")
-        poly = shapely.Polygon(v)
-        scale = float(np.ptp(v, axis=0).max())
-        if abs(poly.area) <= 1e-12 * scale * scale:
-            raise ShapeError(f"{where(source, 'vertices')}the polygon has zero area "
-                             "(all points on a line); use pill() for a segment or add width")
         if not ring.is_ccw:
             v = v[::-1].copy()
     return v
