@@ -8,8 +8,10 @@ True
 
 from . import shapes
 from .errors import ConfigError, ShapeError, SimulationError, SpheropolyError
+from .model import ContactModel
+from .simulation import Simulation
 
 __version__ = "0.1.0"
 
-__all__ = ["shapes", "SpheropolyError", "ShapeError", "ConfigError", "SimulationError",
+__all__ = ["shapes", "ContactModel", "Simulation", "SpheropolyError", "ShapeError", "ConfigError", "SimulationError",
            "__version__"]

@@ -1,1 +1,3 @@
-"""kernels layer (see DESIGN.md)."""
+"""Numba kernels on flat arrays: laws, contact (narrow phase), broadphase, integrate.
+
+Nothing here imports from the layers above or raises; see DESIGN.md, Layers."""

@@ -1,0 +1,270 @@
+"""Broadphase: cell lists, grain-level Verlet pairs and vertex–edge level feature lists.
+
+Rebuilt (serially, so the lists and their order are deterministic) whenever some vertex may
+have moved more than half the skin since the last build; between builds every contact that
+can form is already in the lists. Cost: O(N) for the cell list, and per close pair
+O(n_i + n_j + close features): vertices are first filtered against the other body's bounding
+circle, edges against this body's, so the cost grows about linearly with vertices per grain.
+
+Tangential springs survive a rebuild: every feature has a key (i, j, side, vertex, edge); the
+old and new lists are both sorted by key, and a merge copies each surviving spring.
+
+Outputs are written into preallocated arrays; if one is too small the function returns a
+nonzero code and the size it needs, and the Python side grows the arrays and calls again.
+"""
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .contact import KIND_GRAIN, KIND_WALL
+
+OK = 0
+OVERFLOW_PAIRS = 1
+OVERFLOW_FEATURES = 2
+OUT_OF_DOMAIN = 3
+
+
+@nb.njit(cache=True, inline="always")
+def feature_key(i, j, side, v, e):
+    """Sortable int64 key of one feature: i < 2²⁰, j < 2²¹, v < 2¹⁰, e + 1 < 2¹¹."""
+    return (((((np.int64(i) << 21) | np.int64(j)) << 1 | np.int64(side)) << 10
+             | np.int64(v)) << 11) | np.int64(e + 1)
+
+
+@nb.njit(cache=True, inline="always")
+def _point_segment_distance(px, py, ax, ay, bx, by):
+    ex = bx - ax
+    ey = by - ay
+    ll = ex * ex + ey * ey
+    t = ((px - ax) * ex + (py - ay) * ey) / ll if ll > 0.0 else 0.0
+    t = min(1.0, max(0.0, t))
+    dx = px - (ax + t * ex)
+    dy = py - (ay + t * ey)
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@nb.njit(cache=True)
+def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off, other_n, other_r,
+                  other_x, other_y, other_reach, owner_x, owner_y, owner_reach, wv, wall_a,
+                  wall_b, skin, f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf):
+    """Append candidate (vertex of owner, edge of other) features; returns the new count."""
+    cut = owner_r + other_r + skin
+    # owner vertices that can reach the other body at all
+    nv = 0
+    for v in range(owner_n):
+        if side == 1 and kind == KIND_WALL:
+            px = wall_a[j, 0] if v == 0 else wall_b[j, 0]
+            py = wall_a[j, 1] if v == 0 else wall_b[j, 1]
+        else:
+            px = wv[owner_off + v, 0]
+            py = wv[owner_off + v, 1]
+        if kind == KIND_WALL and side == 0:
+            d = _point_segment_distance(px, py, wall_a[j, 0], wall_a[j, 1], wall_b[j, 0],
+                                        wall_b[j, 1])
+            if d < cut:
+                vbuf[nv] = v
+                nv += 1
+        elif math.hypot(px - other_x, py - other_y) < other_reach + owner_r + skin:
+            vbuf[nv] = v
+            nv += 1
+    if nv == 0:
+        return nf
+    # edges of the other body (or −1 for a disk: its centre)
+    n_edges = other_n if other_n >= 3 else other_n - 1
+    if kind == KIND_WALL and side == 0:
+        n_edges = 1
+    ne = 0
+    if n_edges == 0:
+        ebuf[0] = -1
+        ne = 1
+    else:
+        for e in range(n_edges):
+            if kind == KIND_WALL and side == 0:
+                ebuf[ne] = 0
+                ne += 1
+                continue
+            a = other_off + e
+            b = other_off + (e + 1) % other_n
+            d = _point_segment_distance(owner_x, owner_y, wv[a, 0], wv[a, 1], wv[b, 0], wv[b, 1])
+            if d < owner_reach + other_r + skin:
+                ebuf[ne] = e
+                ne += 1
+    for a in range(nv):
+        v = vbuf[a]
+        if side == 1 and kind == KIND_WALL:
+            px = wall_a[j, 0] if v == 0 else wall_b[j, 0]
+            py = wall_a[j, 1] if v == 0 else wall_b[j, 1]
+        else:
+            px = wv[owner_off + v, 0]
+            py = wv[owner_off + v, 1]
+        for b in range(ne):
+            e = ebuf[b]
+            if e < 0:
+                d = math.hypot(px - other_x, py - other_y)
+            elif kind == KIND_WALL and side == 0:
+                d = _point_segment_distance(px, py, wall_a[j, 0], wall_a[j, 1], wall_b[j, 0],
+                                            wall_b[j, 1])
+            else:
+                ia = other_off + e
+                ib = other_off + (e + 1) % other_n
+                d = _point_segment_distance(px, py, wv[ia, 0], wv[ia, 1], wv[ib, 0], wv[ib, 1])
+            if d < cut:
+                if nf < cap:
+                    f_side[nf] = side
+                    f_v[nf] = v
+                    f_e[nf] = e
+                    f_key[nf] = feature_key(i, jkey, side, v, e)
+                nf += 1
+    return nf
+
+
+@nb.njit(cache=True)
+def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r,
+            domain, skin, cell_head, cell_next,
+            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
+            old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, scratch):
+    """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
+
+    Inactive grains (``active[i] == 0``: removed from a silo) take no part. Walls are keyed
+    as body ``n + w`` so that keys stay sorted and unique.
+
+    ``scratch`` is an int64 work array of length ≥ 2·max vertices + N.
+    ``domain`` = (xmin, ymin, xmax, ymax, cell size) [length].
+    """
+    n = pos.shape[0]
+    xmin = domain[0]
+    ymin = domain[1]
+    cell = domain[4]
+    ncx = cell_head.shape[0]
+    ncy = cell_head.shape[1]
+    for cx in range(ncx):
+        for cy in range(ncy):
+            cell_head[cx, cy] = -1
+    # insert in reverse so that each cell lists grains in increasing index
+    for i in range(n - 1, -1, -1):
+        if not active[i]:
+            continue
+        x = pos[i, 0]
+        y = pos[i, 1]
+        if not (x >= domain[0] and x <= domain[2] and y >= domain[1] and y <= domain[3]):
+            return OUT_OF_DOMAIN, 0, 0, i
+        cx = min(ncx - 1, int((x - xmin) / cell))
+        cy = min(ncy - 1, int((y - ymin) / cell))
+        cell_next[i] = cell_head[cx, cy]
+        cell_head[cx, cy] = i
+    max_pairs = pair_i.shape[0]
+    cap_f = f_side.shape[0]
+    maxv = (scratch.shape[0] - n) // 2
+    vbuf = scratch[:maxv]
+    ebuf = scratch[maxv:2 * maxv]
+    partners = scratch[2 * maxv:]
+    n_walls = wall_a.shape[0]
+    np_ = 0
+    nf = 0
+    for i in range(n):
+        if not active[i]:
+            continue
+        si = shape_of[i]
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        ri = s_rad[si]
+        bi = s_bound[si]
+        cx = min(ncx - 1, int((xi - xmin) / cell))
+        cy = min(ncy - 1, int((yi - ymin) / cell))
+        # partners j > i from the 3×3 block, sorted for a deterministic, key-sorted list
+        m = 0
+        for ax in range(max(0, cx - 1), min(ncx, cx + 2)):
+            for ay in range(max(0, cy - 1), min(ncy, cy + 2)):
+                j = cell_head[ax, ay]
+                while j >= 0:
+                    if j > i:
+                        sj = shape_of[j]
+                        if math.hypot(pos[j, 0] - xi, pos[j, 1] - yi) < bi + s_bound[sj] + skin:
+                            partners[m] = j
+                            m += 1
+                    j = cell_next[j]
+        for a in range(1, m):  # insertion sort (m is small)
+            key = partners[a]
+            b = a - 1
+            while b >= 0 and partners[b] > key:
+                partners[b + 1] = partners[b]
+                b -= 1
+            partners[b + 1] = key
+        for a in range(m):
+            j = partners[a]
+            sj = shape_of[j]
+            if np_ < max_pairs:
+                pair_i[np_] = i
+                pair_j[np_] = j
+                pair_kind[np_] = KIND_GRAIN
+                f_start[np_] = nf
+            nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
+                               s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
+                               bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, nf,
+                               cap_f, vbuf, ebuf)
+            if s_cnt[si] >= 2:  # vertices of j on edges of i
+                nf = _add_features(i, j, j, KIND_GRAIN, 1, gvoff[j], s_cnt[sj], s_rad[sj],
+                                   gvoff[i], s_cnt[si], ri, xi, yi, bi, pos[j, 0], pos[j, 1],
+                                   s_bound[sj], wv, wall_a, wall_b, skin, f_side, f_v, f_e,
+                                   f_key, nf, cap_f, vbuf, ebuf)
+            np_ += 1
+        for w in range(n_walls):
+            d = _point_segment_distance(xi, yi, wall_a[w, 0], wall_a[w, 1], wall_b[w, 0],
+                                        wall_b[w, 1])
+            if d >= bi + wall_r[w] + skin:
+                continue
+            if np_ < max_pairs:
+                pair_i[np_] = i
+                pair_j[np_] = w
+                pair_kind[np_] = KIND_WALL
+                f_start[np_] = nf
+            nf = _add_features(i, w, n + w, KIND_WALL, 0, gvoff[i], s_cnt[si], ri, 0, 2, wall_r[w],
+                               0.0, 0.0, 0.0, xi, yi, bi, wv, wall_a, wall_b, skin, f_side,
+                               f_v, f_e, f_key, nf, cap_f, vbuf, ebuf)
+            if s_cnt[si] >= 2:  # wall end points on edges of i
+                wx = 0.5 * (wall_a[w, 0] + wall_b[w, 0])
+                wy = 0.5 * (wall_a[w, 1] + wall_b[w, 1])
+                half = 0.5 * math.hypot(wall_b[w, 0] - wall_a[w, 0], wall_b[w, 1] - wall_a[w, 1])
+                nf = _add_features(i, w, n + w, KIND_WALL, 1, 0, 2, wall_r[w], gvoff[i], s_cnt[si],
+                                   ri, xi, yi, bi, wx, wy, half, wv, wall_a, wall_b, skin,
+                                   f_side, f_v, f_e, f_key, nf, cap_f, vbuf, ebuf)
+            np_ += 1
+    if np_ > max_pairs:
+        return OVERFLOW_PAIRS, np_, nf, -1
+    if nf > cap_f:
+        return OVERFLOW_FEATURES, np_, nf, -1
+    f_start[np_] = nf
+    # carry tangential springs over by key (both lists sorted)
+    a = 0
+    for f in range(nf):
+        key = f_key[f]
+        while a < n_old and old_key[a] < key:
+            a += 1
+        f_spring[f] = old_spring[a] if (a < n_old and old_key[a] == key) else 0.0
+    # per-grain CSR of pairs (entry p ≥ 0: grain is i of pair p; −p−1: grain is j)
+    for g in range(n + 1):
+        g_pstart[g] = 0
+    for p in range(np_):
+        g_pstart[pair_i[p] + 1] += 1
+        if pair_kind[p] == KIND_GRAIN:
+            g_pstart[pair_j[p] + 1] += 1
+    for g in range(n):
+        g_pstart[g + 1] += g_pstart[g]
+    if g_plist.shape[0] < g_pstart[n]:
+        return OVERFLOW_PAIRS, np_, nf, -1
+    fill = partners  # reuse scratch (length ≥ n) as per-grain fill counters
+    for g in range(n):
+        fill[g] = g_pstart[g]
+    for p in range(np_):
+        g_plist[fill[pair_i[p]]] = p
+        fill[pair_i[p]] += 1
+        if pair_kind[p] == KIND_GRAIN:
+            g_plist[fill[pair_j[p]]] = -p - 1
+            fill[pair_j[p]] += 1
+    for g in range(n):
+        pos_ref[g, 0] = pos[g, 0]
+        pos_ref[g, 1] = pos[g, 1]
+        ang_ref[g] = ang[g]
+    return OK, np_, nf, -1

@@ -1,0 +1,267 @@
+"""Narrow phase: vertex–edge contacts between two spheropolygons (or a grain and a wall).
+
+For a vertex V of one body (the *owner*) and an edge E of the other, the overlap is
+δ = ⟨r_owner + r_other − d(V, E)⟩ with d the distance from V to the segment E. The normal N
+points from the closest point Q on E towards V, T is N rotated by +90°, and the force acts at
+the midpoint of the overlap, R = Q + N (r_other − δ/2). The owner receives +F, the other −F.
+
+Counting rule (DESIGN.md, "count each vertex–vertex contact once"): a contact whose closest
+point is *inside* an edge is always counted (a vertex in a notch touching two edges gets two
+forces, as it should). A contact whose closest point is an edge *end* is a vertex–vertex
+contact; it is counted once, from side 0 (vertices of the pair's first body), and only when each
+vertex lies in the other's vertex (Voronoi) region — otherwise the same touch is already counted
+as a vertex–edge contact. So a rounded corner hitting a corner acts like one disk–disk contact.
+
+Everything here is numba, on flat arrays; nothing raises.
+"""
+
+import math
+
+import numba as nb
+
+from .laws import dissipated_energy, normal_force, stored_energy, tangential_force
+
+KIND_GRAIN = 0
+KIND_WALL = 1
+
+
+@nb.njit(cache=True, inline="always")
+def _in_vertex_region(wv, off, n, v, px, py, wx, wy):
+    """True if point W lies in the exterior vertex region of vertex v (at P) of a body."""
+    if n == 1:
+        return True
+    if n == 2:
+        dx = wv[off + 1, 0] - wv[off, 0]
+        dy = wv[off + 1, 1] - wv[off, 1]
+        s = (wx - px) * dx + (wy - py) * dy
+        return s <= 0.0 if v == 0 else s >= 0.0
+    prv = off + (v - 1 + n) % n
+    nxt = off + (v + 1) % n
+    s_in = (wx - px) * (px - wv[prv, 0]) + (wy - py) * (py - wv[prv, 1])
+    s_out = (wx - px) * (wv[nxt, 0] - px) + (wy - py) * (wv[nxt, 1] - py)
+    return s_in >= 0.0 and s_out <= 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vyt, wt,
+             inv_m, spring, normal_id, tangential_id, law, dt):
+    """Force of one overlapping vertex–feature pair.
+
+    Returns (fx, fy) on the owner, contact point (rx, ry), updated spring, energy dissipated
+    in this step, stored energy, overlap δ; δ ≤ 0 means no contact (all else zero, spring
+    reset).
+    """
+    dx = px - qx
+    dy = py - qy
+    d = math.sqrt(dx * dx + dy * dy)
+    delta = r_own + r_oth - d
+    if delta <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, delta
+    if d > 0.0:
+        nx = dx / d
+        ny = dy / d
+    else:  # cores touch: no direction; report as a deep overlap, push along x
+        nx = 1.0
+        ny = 0.0
+    tx = -ny
+    ty = nx
+    s = r_oth - 0.5 * delta
+    rx = qx + nx * s
+    ry = qy + ny * s
+    # relative velocity of the owner's material point at R with respect to the other's
+    vrx = (vxo - wo * (ry - yo)) - (vxt - wt * (ry - yt))
+    vry = (vyo + wo * (rx - xo)) - (vyt + wt * (rx - xt))
+    vn = vrx * nx + vry * ny
+    vt = vrx * tx + vry * ty
+    reduced = 1.0 / inv_m if inv_m > 0.0 else 0.0
+    fn = normal_force(normal_id, law, delta, -vn, reduced)
+    spring_old = spring
+    ft, spring = tangential_force(tangential_id, law, fn, delta, vt, spring, dt)
+    fx = fn * nx + ft * tx
+    fy = fn * ny + ft * ty
+    lost = dissipated_energy(tangential_id, law, fn, delta, -vn, ft, vt, spring_old, spring, dt)
+    energy = stored_energy(normal_id, tangential_id, law, delta, spring)
+    return fx, fy, rx, ry, spring, lost, energy, delta
+
+
+@nb.njit(cache=True)
+def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_spring,
+                pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_cnt, s_rad,
+                wall_a, wall_b, wall_r, law_gg, law_gw, normal_id, tangential_id, dt,
+                max_overlap_fraction, out):
+    """Sum the contact forces of pair ``p`` into ``out[p]``.
+
+    ``out[p]`` = (F_x on i, F_y on i, torque on i, torque on j, energy dissipated this step,
+    stored energy, worst δ / allowed δ, number of active contacts) [force, force,
+    force·length, force·length, energy, energy, -, -]. Body j receives −F.
+    """
+    i = pair_i[p]
+    j = pair_j[p]
+    kind = pair_kind[p]
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    vxi = vel[i, 0]
+    vyi = vel[i, 1]
+    wi = omg[i]
+    si = shape_of[i]
+    ni = s_cnt[si]
+    ri = s_rad[si]
+    offi = gvoff[i]
+    if kind == KIND_GRAIN:
+        xj = pos[j, 0]
+        yj = pos[j, 1]
+        vxj = vel[j, 0]
+        vyj = vel[j, 1]
+        wj = omg[j]
+        sj = shape_of[j]
+        nj = s_cnt[sj]
+        rj = s_rad[sj]
+        offj = gvoff[j]
+        inv_m = inv_mass[i] + inv_mass[j]
+        law = law_gg
+    else:
+        xj = 0.0
+        yj = 0.0
+        vxj = 0.0
+        vyj = 0.0
+        wj = 0.0
+        nj = 2
+        rj = wall_r[j]
+        offj = 0
+        inv_m = inv_mass[i]
+        law = law_gw
+    small = min(ri, rj) if rj > 0.0 else ri
+    allowed = max_overlap_fraction * small
+    if kind == KIND_GRAIN and ni == 1 and nj == 1:
+        # disk–disk fast path: centre to centre, one feature, no world-vertex lookups
+        f = f_start[p]
+        fx, fy, rx, ry, spring, pw, en, delta = _contact(
+            xi, yi, xj, yj, ri, rj, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj, wj, inv_m,
+            f_spring[f], normal_id, tangential_id, law, dt)
+        f_spring[f] = spring
+        hit = delta > 0.0
+        out[p, 0] = fx
+        out[p, 1] = fy
+        out[p, 2] = (rx - xi) * fy - (ry - yi) * fx if hit else 0.0
+        out[p, 3] = -((rx - xj) * fy - (ry - yj) * fx) if hit else 0.0
+        out[p, 4] = pw
+        out[p, 5] = en
+        out[p, 6] = delta / allowed if hit else 0.0
+        out[p, 7] = 1.0 if hit else 0.0
+        return
+
+    fxi = 0.0
+    fyi = 0.0
+    ti = 0.0
+    tj = 0.0
+    lost = 0.0
+    energy = 0.0
+    worst = 0.0
+    active = 0
+    for f in range(f_start[p], f_start[p + 1]):
+        side = f_side[f]
+        v = f_v[f]
+        e = f_e[f]
+        # owner point P (a vertex) and closest point Q on the other body's feature
+        if side == 0:
+            px = wv[offi + v, 0]
+            py = wv[offi + v, 1]
+        elif kind == KIND_GRAIN:
+            px = wv[offj + v, 0]
+            py = wv[offj + v, 1]
+        else:
+            px = wall_a[j, 0] if v == 0 else wall_b[j, 0]
+            py = wall_a[j, 1] if v == 0 else wall_b[j, 1]
+        n_other = nj if side == 0 else ni
+        if e < 0:  # the other body is a disk: its centre
+            qx = xj if side == 0 else xi
+            qy = yj if side == 0 else yi
+            endpoint = True
+            end_x = qx
+            end_y = qy
+        else:
+            if side == 0 and kind == KIND_WALL:
+                ax = wall_a[j, 0]
+                ay = wall_a[j, 1]
+                bx = wall_b[j, 0]
+                by = wall_b[j, 1]
+            else:
+                off_other = offj if side == 0 else offi
+                ia = off_other + e
+                ib = off_other + (e + 1) % n_other
+                ax = wv[ia, 0]
+                ay = wv[ia, 1]
+                bx = wv[ib, 0]
+                by = wv[ib, 1]
+            ex = bx - ax
+            ey = by - ay
+            t = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
+            endpoint = t <= 0.0 or t >= 1.0
+            if t <= 0.0:
+                end_x = ax
+                end_y = ay
+            else:
+                end_x = bx
+                end_y = by
+            if endpoint:
+                qx = end_x
+                qy = end_y
+            else:
+                qx = ax + t * ex
+                qy = ay + t * ey
+            if endpoint:
+                # a polygon's edge end counts only from the edge that starts there (t ≤ 0),
+                # and only if P is in that corner's vertex region (beyond the previous edge)
+                if n_other >= 3:
+                    if t >= 1.0:
+                        endpoint = False
+                        f_spring[f] = 0.0
+                        continue
+                    off_other = offj if side == 0 else offi
+                    ip = off_other + (e - 1 + n_other) % n_other
+                    if (px - ax) * (ax - wv[ip, 0]) + (py - ay) * (ay - wv[ip, 1]) < 0.0:
+                        f_spring[f] = 0.0
+                        continue
+        if endpoint:
+            # vertex–vertex: once per vertex pair, from side 0, mutual vertex regions
+            if side == 1:
+                f_spring[f] = 0.0
+                continue
+            if not _in_vertex_region(wv, offi, ni, v, px, py, end_x, end_y):
+                f_spring[f] = 0.0
+                continue
+        if side == 0:
+            r_own = ri
+            r_oth = rj
+            fx, fy, rx, ry, spring, pw, en, delta = _contact(
+                px, py, qx, qy, r_own, r_oth, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj, wj,
+                inv_m, f_spring[f], normal_id, tangential_id, law, dt)
+        else:
+            r_own = rj
+            r_oth = ri
+            fx, fy, rx, ry, spring, pw, en, delta = _contact(
+                px, py, qx, qy, r_own, r_oth, xj, yj, vxj, vyj, wj, xi, yi, vxi, vyi, wi,
+                inv_m, f_spring[f], normal_id, tangential_id, law, dt)
+            fx = -fx  # force on i
+            fy = -fy
+        f_spring[f] = spring
+        if delta <= 0.0:
+            continue
+        active += 1
+        fxi += fx
+        fyi += fy
+        ti += (rx - xi) * fy - (ry - yi) * fx
+        tj -= (rx - xj) * fy - (ry - yj) * fx
+        lost += pw
+        energy += en
+        ratio = delta / allowed if allowed > 0.0 else math.inf
+        if ratio > worst:
+            worst = ratio
+    out[p, 0] = fxi
+    out[p, 1] = fyi
+    out[p, 2] = ti
+    out[p, 3] = tj
+    out[p, 4] = lost
+    out[p, 5] = energy
+    out[p, 6] = worst
+    out[p, 7] = active

@@ -1,0 +1,310 @@
+"""The step loop: integrators for translation and rotation, run for a chunk of steps in numba.
+
+One step, in order:
+  1. per grain (parallel): integrator's pre-force update (Verlet: half kick + drift; Euler:
+     kick + drift; Gear: predict), world vertices, displacement since the last list build,
+     crossing of the exit line, domain check;
+  2. serial: record exit events in grain order, rebuild lists if a vertex may have moved more
+     than skin/2, stop on a flagged grain;
+  3. per pair (parallel): contact forces into the pair's own row (no atomics);
+  4. per grain (parallel): sum its pairs' rows in list order (deterministic for any thread
+     count), acceleration, integrator's post-force update (Verlet: half kick; Gear: correct),
+     finiteness and overlap checks;
+  5. serial: stop on a flagged grain; add the contacts' absorbed work to the energy ledger.
+
+Integrators (2D: x, y and one angle per grain):
+  VERLET  velocity Verlet (kick–drift–kick), 2nd order, symplectic for conservative forces;
+          velocity-dependent forces see the half-step velocity.
+  GEAR5   Gear predictor–corrector with 6 values (r … d⁵r/dt⁵), corrector coefficients for
+          2nd-order equations (Allen & Tildesley, Computer Simulation of Liquids, App. E):
+          3/16 (3/20 with velocity-dependent forces), 251/360, 1, 11/18, 1/6, 1/60.
+  EULER   semi-implicit (symplectic) Euler: v ← v + aΔt, x ← x + vΔt; 1st order.
+
+Nothing here raises: problems are returned as a code with the grain, pair and step.
+"""
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .broadphase import OK as REBUILD_OK
+from .broadphase import rebuild
+from .contact import pair_forces
+
+VERLET = 0
+GEAR5 = 1
+EULER = 2
+
+# stop codes returned by advance()
+RUNNING = 0
+NONFINITE = 1
+OVERLAP = 2
+LIST_OVERFLOW = 3
+OUT_OF_DOMAIN = 4
+EVENT_OVERFLOW = 5
+
+GEAR_COEF = np.array([3.0 / 16.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
+GEAR_COEF_DAMPED = np.array([3.0 / 20.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
+
+
+@nb.njit(cache=True, inline="always")
+def _world_vertices(g, pos, ang, shape_of, gvoff, sv, s_off, s_cnt, wv):
+    s = shape_of[g]
+    c = math.cos(ang[g])
+    sn = math.sin(ang[g])
+    x = pos[g, 0]
+    y = pos[g, 1]
+    base = s_off[s]
+    out = gvoff[g]
+    for k in range(s_cnt[s]):
+        bx = sv[base + k, 0]
+        by = sv[base + k, 1]
+        wv[out + k, 0] = x + c * bx - sn * by
+        wv[out + k, 1] = y + sn * bx + c * by
+
+
+@nb.njit(cache=True, inline="always")
+def _sum_pairs(g, g_pstart, g_plist, pair_out):
+    fx = 0.0
+    fy = 0.0
+    tq = 0.0
+    worst = 0.0
+    for k in range(g_pstart[g], g_pstart[g + 1]):
+        e = g_plist[k]
+        if e >= 0:
+            fx += pair_out[e, 0]
+            fy += pair_out[e, 1]
+            tq += pair_out[e, 2]
+            w = pair_out[e, 6]
+        else:
+            p = -e - 1
+            fx -= pair_out[p, 0]
+            fy -= pair_out[p, 1]
+            tq += pair_out[p, 3]
+            w = pair_out[p, 6]
+        if w > worst:
+            worst = w
+    return fx, fy, tq, worst
+
+
+@nb.njit(cache=True, parallel=True)
+def advance(n_steps, integrator, dt, gravity, rotate, compute_only, t0,
+            pos, ang, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff, wv,
+            sv, s_off, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r,
+            law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction,
+            gear, gear_coef,
+            domain, skin, cell_head, cell_next,
+            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
+            old_key, old_spring, counts, g_pstart, g_plist, pos_ref, ang_ref, scratch,
+            pair_out, g_flag, g_disp, g_cross,
+            exit_y, exit_enabled, exited, ev_time, ev_grain, ev_vel, ev_count,
+            ledger, diag):
+    """Advance ``n_steps`` steps of ``dt`` [time]; returns (steps done, stop code).
+
+    ``compute_only``: do no step; rebuild lists and compute forces/accelerations for the
+    current state (used before the first step and after the grains change).
+    ``counts`` = [n_pairs, n_features, rebuilds]; ``ledger`` = [energy dissipated by contacts
+    so far, elastic energy now, stop value] [energy, energy, -]; ``diag`` receives (grain, other, pair, step) of a
+    stop and ``ledger[2]`` its value (overlap ratio or needed list size).
+    """
+    n = pos.shape[0]
+    gx = gravity[0]
+    gy = gravity[1]
+    half = 0.5 * dt
+    steps = 0 if compute_only else n_steps
+    first = True
+    done = 0
+    while (first and compute_only) or done < steps:
+        # ---- 1. pre-force update -------------------------------------------------------
+        if not first or not compute_only:
+            for g in nb.prange(n):
+                g_cross[g] = -1.0
+                g_flag[g] = 0
+                if not active[g]:
+                    g_disp[g] = 0.0
+                    continue
+                y_old = pos[g, 1]
+                if integrator == VERLET:
+                    vel[g, 0] += half * acc[g, 0]
+                    vel[g, 1] += half * acc[g, 1]
+                    pos[g, 0] += dt * vel[g, 0]
+                    pos[g, 1] += dt * vel[g, 1]
+                    if rotate:
+                        omg[g] += half * alp[g]
+                        ang[g] += dt * omg[g]
+                elif integrator == EULER:
+                    vel[g, 0] += dt * acc[g, 0]
+                    vel[g, 1] += dt * acc[g, 1]
+                    pos[g, 0] += dt * vel[g, 0]
+                    pos[g, 1] += dt * vel[g, 1]
+                    if rotate:
+                        omg[g] += dt * alp[g]
+                        ang[g] += dt * omg[g]
+                else:  # GEAR5 predictor (Pascal triangle on scaled derivatives)
+                    for c in range(3):
+                        for k in range(5):
+                            for m in range(4, k - 1, -1):
+                                gear[g, m, c] += gear[g, m + 1, c]
+                    pos[g, 0] = gear[g, 0, 0]
+                    pos[g, 1] = gear[g, 0, 1]
+                    vel[g, 0] = gear[g, 1, 0] / dt
+                    vel[g, 1] = gear[g, 1, 1] / dt
+                    if rotate:
+                        ang[g] = gear[g, 0, 2]
+                        omg[g] = gear[g, 1, 2] / dt
+                _world_vertices(g, pos, ang, shape_of, gvoff, sv, s_off, s_cnt, wv)
+                s = shape_of[g]
+                g_disp[g] = (math.hypot(pos[g, 0] - pos_ref[g, 0], pos[g, 1] - pos_ref[g, 1])
+                             + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
+                if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
+                    g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
+            # ---- 2. events, rebuild decision --------------------------------------------
+            worst_disp = 0.0
+            for g in range(n):
+                if g_disp[g] > worst_disp:
+                    worst_disp = g_disp[g]
+                if g_cross[g] >= 0.0:
+                    k = ev_count[0]
+                    if k >= ev_time.shape[0]:
+                        diag[0] = g
+                        diag[3] = done
+                        return done, EVENT_OVERFLOW
+                    ev_time[k] = t0 + (done + g_cross[g]) * dt
+                    ev_grain[k] = g
+                    ev_vel[k, 0] = vel[g, 0]
+                    ev_vel[k, 1] = vel[g, 1]
+                    ev_count[0] = k + 1
+                    exited[g] = 1
+            need_rebuild = worst_disp > 0.5 * skin
+        else:
+            for g in nb.prange(n):
+                if active[g]:
+                    _world_vertices(g, pos, ang, shape_of, gvoff, sv, s_off, s_cnt, wv)
+            need_rebuild = True
+        if need_rebuild:
+            nf_old = counts[1]
+            for f in range(nf_old):
+                old_key[f] = f_key[f]
+                old_spring[f] = f_spring[f]
+            code, np_, nf, culprit = rebuild(
+                pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b,
+                wall_r, domain, skin, cell_head, cell_next, pair_i, pair_j, pair_kind, f_start,
+                f_side, f_v, f_e, f_key, f_spring, old_key, old_spring, nf_old, g_pstart,
+                g_plist, pos_ref, ang_ref, scratch)
+            if code != REBUILD_OK:
+                diag[0] = culprit
+                diag[1] = np_
+                diag[2] = nf
+                diag[3] = done
+                counts[1] = 0  # springs are lost with the lists; Python rebuilds bigger
+                return done, (OUT_OF_DOMAIN if culprit >= 0 else LIST_OVERFLOW)
+            counts[0] = np_
+            counts[1] = nf
+            counts[2] += 1
+        # ---- 3. contact forces ----------------------------------------------------------
+        n_pairs = counts[0]
+        for p in nb.prange(n_pairs):
+            pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_spring,
+                        pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_cnt, s_rad,
+                        wall_a, wall_b, wall_r, law_gg, law_gw, normal_id, tangential_id, dt,
+                        max_overlap_fraction, pair_out)
+        # ---- 4. accelerations and post-force update -------------------------------------
+        for g in nb.prange(n):
+            if not active[g]:
+                continue
+            fx, fy, tq, worst = _sum_pairs(g, g_pstart, g_plist, pair_out)
+            ax = fx * inv_mass[g] + gx
+            ay = fy * inv_mass[g] + gy
+            al = tq * inv_inertia[g] if rotate else 0.0
+            if first and compute_only:
+                acc[g, 0] = ax
+                acc[g, 1] = ay
+                alp[g] = al
+            elif integrator == VERLET:
+                acc[g, 0] = ax
+                acc[g, 1] = ay
+                alp[g] = al
+                vel[g, 0] += half * ax
+                vel[g, 1] += half * ay
+                omg[g] += half * al
+            elif integrator == EULER:
+                acc[g, 0] = ax
+                acc[g, 1] = ay
+                alp[g] = al
+            else:  # GEAR5 corrector
+                a_now = (ax, ay, al)
+                for c in range(3 if rotate else 2):
+                    corr = a_now[c] * half * dt - gear[g, 2, c]
+                    for k in range(6):
+                        gear[g, k, c] += gear_coef[k] * corr
+                acc[g, 0] = ax
+                acc[g, 1] = ay
+                alp[g] = al
+                pos[g, 0] = gear[g, 0, 0]
+                pos[g, 1] = gear[g, 0, 1]
+                vel[g, 0] = gear[g, 1, 0] / dt
+                vel[g, 1] = gear[g, 1, 1] / dt
+                if rotate:
+                    ang[g] = gear[g, 0, 2]
+                    omg[g] = gear[g, 1, 2] / dt
+            ok = (math.isfinite(pos[g, 0]) and math.isfinite(pos[g, 1])
+                  and math.isfinite(vel[g, 0]) and math.isfinite(vel[g, 1])
+                  and math.isfinite(ang[g]) and math.isfinite(omg[g]) and math.isfinite(ax)
+                  and math.isfinite(ay))
+            if not ok:
+                g_flag[g] = NONFINITE
+            elif worst > 1.0:
+                g_flag[g] = OVERLAP
+                g_disp[g] = worst
+        # ---- 5. stop on trouble; energy ledger ------------------------------------------
+        for g in range(n):
+            if g_flag[g] != 0:
+                diag[0] = g
+                diag[3] = done
+                code = g_flag[g]
+                if code == OVERLAP:
+                    ledger[2] = g_disp[g]
+                    # the partner with the deepest overlap, for the message
+                    best = 0.0
+                    for k in range(g_pstart[g], g_pstart[g + 1]):
+                        e = g_plist[k]
+                        p = e if e >= 0 else -e - 1
+                        if pair_out[p, 6] > best:
+                            best = pair_out[p, 6]
+                            other = pair_j[p] if e >= 0 else pair_i[p]
+                            diag[1] = other
+                            diag[2] = pair_kind[p]
+                return done, code
+        lost = 0.0
+        elastic = 0.0
+        for p in range(n_pairs):
+            lost += pair_out[p, 4]
+            elastic += pair_out[p, 5]
+        if not (first and compute_only):
+            ledger[0] += lost
+        ledger[1] = elastic
+        if first and compute_only:
+            return 0, RUNNING
+        first = False
+        done += 1
+    return done, RUNNING
+
+
+@nb.njit(cache=True)
+def init_gear(gear, pos, ang, vel, omg, acc, alp, dt):
+    """Scaled derivatives r_k = Δt^k/k! dᵏr/dtᵏ from the current state (higher ones zero)."""
+    n = pos.shape[0]
+    for g in range(n):
+        for k in range(6):
+            for c in range(3):
+                gear[g, k, c] = 0.0
+        gear[g, 0, 0] = pos[g, 0]
+        gear[g, 0, 1] = pos[g, 1]
+        gear[g, 0, 2] = ang[g]
+        gear[g, 1, 0] = vel[g, 0] * dt
+        gear[g, 1, 1] = vel[g, 1] * dt
+        gear[g, 1, 2] = omg[g] * dt
+        gear[g, 2, 0] = acc[g, 0] * dt * dt / 2
+        gear[g, 2, 1] = acc[g, 1] * dt * dt / 2
+        gear[g, 2, 2] = alp[g] * dt * dt / 2

@@ -1,0 +1,450 @@
+"""``Simulation``: grains, walls, a contact model and an integrator, over the numba kernels.
+
+State is kept as structure-of-arrays (positions ``[N, 2]`` [length], angles ``[N]`` [rad],
+velocities ``[N, 2]`` [length/time], angular velocities ``[N]`` [rad/time]). ``run()`` hands
+chunks of steps to ``spheropoly.kernels.integrate.advance`` (no Python per step) and turns the
+kernels' stop codes into exceptions that name the grains, the step and the likely cause.
+"""
+
+import math
+import time as _time
+
+import numba
+import numpy as np
+
+from .errors import ConfigError, SimulationError
+from .kernels import integrate as K
+from .model import ContactModel
+from .shapes import Shape, pack_shapes
+
+__all__ = ["Simulation"]
+
+INTEGRATORS = {"verlet": K.VERLET, "gear5": K.GEAR5, "euler": K.EULER}
+
+
+def _vec2(name, value):
+    v = np.asarray(value, dtype=float).reshape(-1)
+    if v.shape != (2,) or not np.isfinite(v).all():
+        raise ConfigError(f"{name}: expected two finite numbers (x, y), got {value!r}")
+    return v
+
+
+class Simulation:
+    """A 2D DEM simulation of spheropolygon grains and fixed walls.
+
+    Args:
+      model: :class:`ContactModel` for grain–grain contacts.
+      wall_model: :class:`ContactModel` for grain–wall contacts (same law names, own
+        parameters); default ``model``.
+      gravity: (g_x, g_y) [length/time²].
+      dt: time step [time] or ``"auto"`` = 0.1·√(m_min/k_n).
+      integrator: ``"verlet"`` (default), ``"gear5"`` or ``"euler"`` (semi-implicit).
+      domain: ((x_min, y_min), (x_max, y_max)) [length]; a grain leaving it stops the run.
+        Default: the box around grains and walls, padded by its own size.
+      skin: Verlet skin [length]; default 0.1 × the mean equivalent diameter.
+      max_overlap_fraction: stop when an overlap exceeds this fraction of the smaller sweep
+        radius of the pair (beyond it the cores nearly touch and contacts can be lost).
+      chunk: steps per kernel call (the Python loop checks and reports between chunks).
+    """
+
+    def __init__(self, model, *, wall_model=None, gravity=(0.0, -9.81), dt="auto",
+                 integrator="verlet", domain=None, skin=None, max_overlap_fraction=1.0,
+                 chunk=200):
+        if not isinstance(model, ContactModel):
+            raise ConfigError("Simulation [model]: expected a spheropoly.ContactModel")
+        wall_model = model if wall_model is None else wall_model
+        if (wall_model.normal, wall_model.tangential) != (model.normal, model.tangential):
+            raise ConfigError("Simulation [wall_model]: walls must use the same law names as "
+                              f"grains ({model.normal}/{model.tangential}); change parameters "
+                              "only")
+        if integrator not in INTEGRATORS:
+            raise ConfigError(f"Simulation [integrator]: unknown {integrator!r}; use one of "
+                              + ", ".join(INTEGRATORS))
+        if not (dt == "auto" or (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0)):
+            raise ConfigError(f"Simulation [dt]: must be 'auto' or a time step > 0, got {dt!r}")
+        self.model = model
+        self.wall_model = wall_model
+        self.gravity = _vec2("Simulation [gravity]", gravity)
+        self.integrator = integrator
+        self._dt_request = dt
+        self._domain_request = domain
+        self._skin_request = skin
+        self.max_overlap_fraction = float(max_overlap_fraction)
+        self.chunk = int(chunk)
+        self.time = 0.0
+        self.step_count = 0
+        self._shapes = []  # unique shapes, by identity
+        self._grain_shape = []
+        self._grain_density = []
+        self._init = {"pos": [], "ang": [], "vel": [], "omg": []}
+        self._walls = []  # (a, b, radius)
+        self._built = False
+        self._exit = None  # (y, enabled)
+        self.timings = {"kernel_seconds": 0.0, "steps": 0, "particle_steps": 0}
+
+    # ---- building the scene ---------------------------------------------------------
+    def _shape_index(self, shape):
+        if not isinstance(shape, Shape):
+            raise ConfigError(f"add_grain [shape]: expected a spheropoly Shape, got {shape!r}")
+        if shape.radius <= 0:
+            raise ConfigError(f"add_grain [shape]: {shape.name} has sweep radius 0; grains need "
+                              "r > 0 for the vertex–edge contact (walls may have r = 0)")
+        if shape.n_vertices >= 1024:
+            raise ConfigError(f"add_grain [shape]: {shape.name} has {shape.n_vertices} vertices; "
+                              "the kernels take at most 1023 — simplify with max_vertices=")
+        for k, s in enumerate(self._shapes):
+            if s is shape:
+                return k
+        self._shapes.append(shape)
+        return len(self._shapes) - 1
+
+    def _sync_from_arrays(self):
+        """Adding grains after a run: take the current state back into the build lists."""
+        if self._built:
+            n = len(self._grain_shape)
+            self._init = {"pos": list(self.pos[:n]), "ang": list(self.ang[:n]),
+                          "vel": list(self.vel[:n]), "omg": list(self.omg[:n])}
+            self._built = False
+
+    def add_grain(self, shape, position, angle=0.0, velocity=(0.0, 0.0), omega=0.0,
+                  density=1.0):
+        """Add one grain; returns its index. Units: [length], [rad], [length/time],
+        [rad/time], density [mass/length²]."""
+        return int(self.add_grains([shape], [position], angles=[angle], velocities=[velocity],
+                                   omegas=[omega], density=density)[0])
+
+    def add_grains(self, shapes, positions, angles=None, velocities=None, omegas=None,
+                   density=1.0):
+        """Add many grains (one shape for all, or one per grain); returns their indices."""
+        positions = np.asarray(positions, dtype=float).reshape(-1, 2)
+        n = len(positions)
+        shapes = [shapes] * n if isinstance(shapes, Shape) else list(shapes)
+        if len(shapes) != n:
+            raise ConfigError(f"add_grains [shapes]: {len(shapes)} shapes for {n} positions")
+        angles = np.zeros(n) if angles is None else np.asarray(angles, float).reshape(n)
+        velocities = (np.zeros((n, 2)) if velocities is None
+                      else np.asarray(velocities, float).reshape(n, 2))
+        omegas = np.zeros(n) if omegas is None else np.asarray(omegas, float).reshape(n)
+        density = np.broadcast_to(np.asarray(density, float), (n,))
+        for name, arr in (("positions", positions), ("angles", angles),
+                          ("velocities", velocities), ("omegas", omegas), ("density", density)):
+            if not np.isfinite(arr).all():
+                raise ConfigError(f"add_grains [{name}]: values must be finite")
+        if (density <= 0).any():
+            raise ConfigError("add_grains [density]: must be > 0 [mass/length²]")
+        self._sync_from_arrays()
+        start = len(self._grain_shape)
+        for k in range(n):
+            self._grain_shape.append(self._shape_index(shapes[k]))
+            self._grain_density.append(float(density[k]))
+        self._init["pos"] += list(positions)
+        self._init["ang"] += list(angles)
+        self._init["vel"] += list(velocities)
+        self._init["omg"] += list(omegas)
+        return np.arange(start, start + n)
+
+    def add_wall(self, start, end, radius=0.0):
+        """A fixed wall: the segment start → end [length] swept by ``radius`` [length]."""
+        a, b = _vec2("add_wall [start]", start), _vec2("add_wall [end]", end)
+        if np.array_equal(a, b):
+            raise ConfigError("add_wall: start and end are the same point; give a segment")
+        if not (np.isfinite(radius) and radius >= 0):
+            raise ConfigError(f"add_wall [radius]: must be ≥ 0, got {radius}")
+        self._sync_from_arrays()
+        self._walls.append((a, b, float(radius)))
+        return len(self._walls) - 1
+
+    def set_exit_line(self, y):
+        """Record an exit event (time at full Δt precision, grain, velocity) when a grain's
+        centre first crosses the line y [length] downwards."""
+        self._exit = float(y)
+
+    # ---- arrays for the kernels ------------------------------------------------------
+    def _build(self):
+        n = len(self._grain_shape)
+        if n == 0:
+            raise ConfigError("Simulation: no grains; add some with add_grain(s)")
+        self.packed = pack_shapes(self._shapes)
+        shape_of = np.array(self._grain_shape, dtype=np.int64)
+        dens = np.array(self._grain_density)
+        self.mass = dens * self.packed.areas[shape_of]
+        self.inertia = dens * self.packed.second_moments[shape_of]
+        self.shape_of = shape_of
+        self.pos = np.array(self._init["pos"], dtype=float).reshape(n, 2)
+        self.ang = np.array(self._init["ang"], dtype=float)
+        self.vel = np.array(self._init["vel"], dtype=float).reshape(n, 2)
+        self.omg = np.array(self._init["omg"], dtype=float)
+        self.acc = np.zeros((n, 2))
+        self.alp = np.zeros(n)
+        self.inv_mass = 1.0 / self.mass
+        self.inv_inertia = 1.0 / self.inertia
+        if not hasattr(self, "active") or len(self.active) != n:
+            self.active = np.ones(n, dtype=np.int8)
+            self.exited = np.zeros(n, dtype=np.int8)
+        counts = self.packed.counts[shape_of]
+        self.gvoff = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        self.wv = np.zeros((int(counts.sum()), 2))
+        w = self._walls
+        self.wall_a = np.array([x[0] for x in w]).reshape(-1, 2)
+        self.wall_b = np.array([x[1] for x in w]).reshape(-1, 2)
+        self.wall_r = np.array([x[2] for x in w], dtype=float)
+
+        m_min = float(self.mass.min())
+        auto = 0.1 * math.sqrt(m_min / max(self.model.kn, self.wall_model.kn))
+        self.dt = auto if self._dt_request == "auto" else float(self._dt_request)
+        self._check_dt(m_min)
+        diam = math.sqrt(4 * float(np.mean(self.packed.areas[shape_of])) / math.pi)
+        self.skin = 0.1 * diam if self._skin_request is None else float(self._skin_request)
+        self._build_domain()
+        self.rotate = not (self.packed.max_vertices == 1 and self.model.tangential == "none"
+                           and self.wall_model.tangential == "none")
+        self._alloc_lists(n)
+        self.ledger = np.zeros(3)
+        self.diag = np.zeros(4, dtype=np.int64)
+        self.g_flag = np.zeros(n, dtype=np.int8)
+        self.g_disp = np.zeros(n)
+        self.g_cross = np.zeros(n)
+        if not hasattr(self, "ev_time"):
+            self._alloc_events(max(64, n))
+        self.gear = np.zeros((n, 6, 3))
+        self._built = True
+        self._call(0, compute_only=True)
+        if self.integrator == "gear5":
+            K.init_gear(self.gear, self.pos, self.ang, self.vel, self.omg, self.acc, self.alp,
+                        self.dt)
+
+    def _check_dt(self, m_min):
+        # at least 10 steps per collision of the two lightest grains (m* = m/2) or with a wall
+        kn = max(self.model.kn, self.wall_model.kn)
+        limit = math.pi * math.sqrt(0.5 * m_min / kn) / 10.0
+        if self.dt > limit:
+            raise ConfigError(f"Simulation [dt]: Δt = {self.dt:.3g} is too large for k_n = "
+                              f"{kn:.3g} and the lightest grain (m = {m_min:.3g}): a collision "
+                              f"lasts ~{10 * limit:.3g}; use Δt < {limit:.3g} (or dt='auto')")
+        speed = np.hypot(*self.vel.T) + np.abs(self.omg) * self.packed.bounding_radii[
+            self.shape_of]
+        reach = speed * self.dt / self.packed.radii[self.shape_of]
+        worst = int(np.argmax(reach))
+        if reach[worst] > 0.2:
+            raise ConfigError(f"Simulation [dt]: grain {worst} moves {speed[worst] * self.dt:.3g} "
+                              f"per step, more than 20 % of its sweep radius "
+                              f"{self.packed.radii[self.shape_of[worst]]:.3g}; use Δt < "
+                              f"{0.2 * self.dt / reach[worst]:.3g}")
+
+    def _build_domain(self):
+        pts = [self.pos]
+        if len(self._walls):
+            pts += [self.wall_a, self.wall_b]
+        allp = np.concatenate(pts)
+        reach = float(self.packed.bounding_radii.max())
+        if self._domain_request is None:
+            lo, hi = allp.min(0) - reach, allp.max(0) + reach
+            pad = np.maximum(hi - lo, 10 * reach)
+            lo, hi = lo - pad, hi + pad
+        else:
+            lo = _vec2("Simulation [domain] lower corner", self._domain_request[0])
+            hi = _vec2("Simulation [domain] upper corner", self._domain_request[1])
+            if (hi <= lo).any():
+                raise ConfigError("Simulation [domain]: upper corner must exceed lower corner")
+        cell = 2 * reach + self.skin
+        ncell = np.maximum(1, np.floor((hi - lo) / cell)).astype(int)
+        while ncell.prod() > 4_000_000:  # a huge sparse domain: coarser cells, same result
+            cell *= 2
+            ncell = np.maximum(1, np.floor((hi - lo) / cell)).astype(int)
+        cell = max(cell, float(((hi - lo) / ncell).max()))
+        self.domain = np.array([lo[0], lo[1], hi[0], hi[1], cell])
+        self.cell_head = np.zeros((int(np.ceil((hi[0] - lo[0]) / cell)) + 1,
+                                   int(np.ceil((hi[1] - lo[1]) / cell)) + 1), dtype=np.int64)
+
+    def _alloc_lists(self, n, pairs=None, features=None):
+        pairs = pairs or (6 * n + 4 * len(self._walls) + 16)
+        per_pair = 2 if self.packed.max_vertices == 1 else 4 * max(2, self.packed.max_vertices)
+        features = features or pairs * min(per_pair, 64)
+        self.cell_next = np.zeros(n, dtype=np.int64)
+        self.pair_i = np.zeros(pairs, dtype=np.int64)
+        self.pair_j = np.zeros(pairs, dtype=np.int64)
+        self.pair_kind = np.zeros(pairs, dtype=np.int64)
+        self.f_start = np.zeros(pairs + 1, dtype=np.int64)
+        self.pair_out = np.zeros((pairs, 8))
+        self.g_pstart = np.zeros(n + 1, dtype=np.int64)
+        self.g_plist = np.zeros(2 * pairs, dtype=np.int64)
+        self.f_side = np.zeros(features, dtype=np.int64)
+        self.f_v = np.zeros(features, dtype=np.int64)
+        self.f_e = np.zeros(features, dtype=np.int64)
+        self.f_key = np.zeros(features, dtype=np.int64)
+        self.f_spring = np.zeros(features)
+        self.old_key = np.zeros(features, dtype=np.int64)
+        self.old_spring = np.zeros(features)
+        self.counts = np.zeros(3, dtype=np.int64)
+        self.pos_ref = np.zeros((n, 2))
+        self.ang_ref = np.zeros(n)
+        self.scratch = np.zeros(2 * self.packed.max_vertices + n + 8, dtype=np.int64)
+
+    def _alloc_events(self, cap):
+        old = getattr(self, "ev_count", np.zeros(1, dtype=np.int64))[0]
+        new_t, new_g, new_v = np.zeros(cap), np.zeros(cap, dtype=np.int64), np.zeros((cap, 2))
+        if old:
+            new_t[:old], new_g[:old], new_v[:old] = self.ev_time[:old], self.ev_grain[:old], \
+                self.ev_vel[:old]
+        self.ev_time, self.ev_grain, self.ev_vel = new_t, new_g, new_v
+        self.ev_count = np.array([old], dtype=np.int64)
+
+    def _call(self, steps, compute_only=False):
+        m, w = self.model, self.wall_model
+        exit_y = self._exit if self._exit is not None else -np.inf
+        coef = K.GEAR_COEF_DAMPED if m.velocity_dependent else K.GEAR_COEF
+        return K.advance(
+            steps, INTEGRATORS[self.integrator], self.dt, self.gravity, self.rotate,
+            compute_only, self.time, self.pos, self.ang, self.vel, self.omg, self.acc,
+            self.alp, self.inv_mass, self.inv_inertia, self.active, self.shape_of, self.gvoff,
+            self.wv, self.packed.vertices, self.packed.offsets, self.packed.counts,
+            self.packed.radii, self.packed.bounding_radii, self.wall_a, self.wall_b,
+            self.wall_r, m.params(), w.params(), m.normal_id, m.tangential_id,
+            self.max_overlap_fraction, self.gear, coef, self.domain, self.skin, self.cell_head,
+            self.cell_next, self.pair_i, self.pair_j, self.pair_kind, self.f_start, self.f_side,
+            self.f_v, self.f_e, self.f_key, self.f_spring, self.old_key, self.old_spring,
+            self.counts, self.g_pstart, self.g_plist, self.pos_ref, self.ang_ref, self.scratch,
+            self.pair_out, self.g_flag, self.g_disp, self.g_cross, exit_y,
+            self._exit is not None, self.exited, self.ev_time, self.ev_grain, self.ev_vel,
+            self.ev_count, self.ledger, self.diag)
+
+    # ---- running ----------------------------------------------------------------------
+    def ensure_built(self):
+        if not self._built:
+            self._build()
+        return self
+
+    def advance(self, steps):
+        """Advance exactly ``steps`` steps (growing lists as needed); raises on trouble."""
+        self.ensure_built()
+        left = int(steps)
+        while left > 0:
+            t_start = _time.perf_counter()
+            done, code = self._call(left)
+            self.timings["kernel_seconds"] += _time.perf_counter() - t_start
+            self.timings["steps"] += int(done)
+            self.timings["particle_steps"] += int(done) * int(self.active.sum())
+            self.time += done * self.dt
+            self.step_count += int(done)
+            left -= int(done)
+            if code == K.RUNNING:
+                continue
+            self._handle_stop(code)
+        return self
+
+    def _handle_stop(self, code):
+        g, other, extra, at = (int(x) for x in self.diag)
+        step = self.step_count + 1
+        t = self.time
+        if code == K.LIST_OVERFLOW:
+            n = len(self.pos)
+            pairs = max(int(other) * 2, len(self.pair_i) * 2)
+            features = max(int(extra) * 2, len(self.f_side) * 2)
+            self._alloc_lists(n, pairs, features)
+            self._call(0, compute_only=True)
+            return
+        if code == K.EVENT_OVERFLOW:
+            self._alloc_events(2 * len(self.ev_time))
+            return
+        if code == K.OUT_OF_DOMAIN:
+            raise SimulationError(
+                f"step {step} (t = {t:.6g}): grain {g} left the domain at "
+                f"({self.pos[g, 0]:.4g}, {self.pos[g, 1]:.4g}); the domain is "
+                f"{self.domain[:2].tolist()}–{self.domain[2:4].tolist()}: add walls, give a "
+                "larger domain=, or check for an unstable run (Δt too large)")
+        if code == K.NONFINITE:
+            raise SimulationError(
+                f"step {step} (t = {t:.6g}): grain {g} has a non-finite position or velocity; "
+                f"likely cause: Δt = {self.dt:.3g} too large for k_n = {self.model.kn:.3g} "
+                "(try dt='auto' or half the step) or an explosive initial overlap")
+        if code == K.OVERLAP:
+            what = f"wall {other}" if extra == 1 else f"grain {other}"
+            raise SimulationError(
+                f"step {step} (t = {t:.6g}): grain {g} overlaps {what} by "
+                f"{self.ledger[2]:.2f}× the allowed depth ({self.max_overlap_fraction:g} × the "
+                f"smaller sweep radius); likely cause: k_n = {self.model.kn:.3g} too soft for "
+                f"the load or impact speed, or Δt = {self.dt:.3g} too large — raise kn or lower dt")
+        raise SimulationError(f"step {step}: kernel stopped with code {code}")
+
+    def run(self, steps=None, until=None, progress=False):
+        """Advance by ``steps`` steps or until ``time >= until`` [time]; returns self.
+
+        With ``progress=True`` a tqdm bar shows simulated time.
+        """
+        self.ensure_built()
+        if (steps is None) == (until is None):
+            raise ConfigError("run: give exactly one of steps= or until=")
+        total = int(steps) if steps is not None else max(
+            0, int(math.ceil((float(until) - self.time) / self.dt - 1e-9)))
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=total, unit="step", dynamic_ncols=True, leave=False)
+        left = total
+        while left > 0:
+            chunk = min(self.chunk, left)
+            self.advance(chunk)
+            left -= chunk
+            if bar is not None:
+                bar.update(chunk)
+        if bar is not None:
+            bar.close()
+        return self
+
+    # ---- reading the state ----------------------------------------------------------------
+    positions = property(lambda self: self.ensure_built().pos)
+    angles = property(lambda self: self.ensure_built().ang)
+    velocities = property(lambda self: self.ensure_built().vel)
+    omegas = property(lambda self: self.ensure_built().omg)
+
+    @property
+    def n_grains(self):
+        return len(self._grain_shape)
+
+    @property
+    def shapes(self):
+        """The grains' shapes, one per grain."""
+        return [self._shapes[k] for k in self._grain_shape]
+
+    def energy(self):
+        """Energy ledger [energy]: kinetic, rotational, elastic (in contact springs),
+        potential (gravity, zero at the origin), dissipated so far (by dashpots, clipping
+        and friction, summed per contact and step), and their total, which the dynamics
+        conserves up to the integration error."""
+        self.ensure_built()
+        a = self.active.astype(bool)
+        kin = 0.5 * float((self.mass[a] * (self.vel[a] ** 2).sum(1)).sum())
+        rot = 0.5 * float((self.inertia[a] * self.omg[a] ** 2).sum())
+        pot = -float((self.mass[a] * (self.pos[a] @ self.gravity)).sum())
+        elastic = float(self.ledger[1])
+        dissipated = float(self.ledger[0])
+        return {"kinetic": kin, "rotational": rot, "elastic": elastic, "potential": pot,
+                "dissipated": dissipated,
+                "total": kin + rot + elastic + pot + dissipated}
+
+    def exit_events(self):
+        """Exit events so far: dict of arrays time [time], grain, velocity ``[k, 2]``."""
+        k = int(self.ev_count[0]) if hasattr(self, "ev_count") else 0
+        return {"time": self.ev_time[:k].copy(), "grain": self.ev_grain[:k].copy(),
+                "velocity": self.ev_vel[:k].copy()}
+
+    def kernel_choice(self):
+        """What the simulation picked for this scene, for reports."""
+        self.ensure_built()
+        disks = self.packed.max_vertices == 1
+        return {
+            "contact_path": "disk–disk fast path" if disks else "vertex–edge spheropolygon",
+            "rotation": bool(self.rotate),
+            "tangential_history": self.model.tangential == "cundall-strack",
+            "normal_law": self.model.normal,
+            "tangential_law": self.model.tangential,
+            "integrator": self.integrator,
+            "dt": self.dt,
+            "skin": self.skin,
+            "threads": numba.get_num_threads(),
+        }
+
+    def contact_count(self):
+        """Number of pairs with at least one active contact after the last force step."""
+        return int((self.pair_out[:self.counts[0], 7] > 0).sum())
