@@ -74,7 +74,7 @@ def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vy
     vn = vrx * nx + vry * ny
     vt = vrx * tx + vry * ty
     reduced = 1.0 / inv_m if inv_m > 0.0 else 0.0
-    fn = normal_force(normal_id, law, delta, -vn, reduced)
+    fn = normal_force(normal_id, law, delta, -vn, reduced, dt)
     spring_old = spring
     ft, spring = tangential_force(tangential_id, law, fn, delta, vt, spring, dt)
     fx = fn * nx + ft * tx

@@ -14,7 +14,7 @@ One step, in order:
 
 Integrators (2D: x, y and one angle per grain):
   VERLET  velocity Verlet (kick–drift–kick), 2nd order, symplectic for conservative forces;
-          velocity-dependent forces see the half-step velocity.
+          velocity-dependent forces see v(t+Δt) ≈ v(t) + a(t)Δt, so they stay 2nd order.
   GEAR5   Gear predictor–corrector with 6 values (r … d⁵r/dt⁵), corrector coefficients for
           2nd-order equations (Allen & Tildesley, Computer Simulation of Liquids, App. E):
           3/16 (3/20 with velocity-dependent forces), 251/360, 1, 11/18, 1/6, 1/60.
@@ -130,9 +130,14 @@ def advance(n_steps, integrator, dt, gravity, rotate, compute_only, t0,
                     vel[g, 1] += half * acc[g, 1]
                     pos[g, 0] += dt * vel[g, 0]
                     pos[g, 1] += dt * vel[g, 1]
+                    # forces see v(t+Δt) predicted to O(Δt²), not the half-step velocity:
+                    # keeps velocity-dependent laws (dashpot, friction) second order
+                    vel[g, 0] += half * acc[g, 0]
+                    vel[g, 1] += half * acc[g, 1]
                     if rotate:
                         omg[g] += half * alp[g]
                         ang[g] += dt * omg[g]
+                        omg[g] += half * alp[g]
                 elif integrator == EULER:
                     vel[g, 0] += dt * acc[g, 0]
                     vel[g, 1] += dt * acc[g, 1]
@@ -222,12 +227,13 @@ def advance(n_steps, integrator, dt, gravity, rotate, compute_only, t0,
                 acc[g, 1] = ay
                 alp[g] = al
             elif integrator == VERLET:
+                # undo the prediction's half kick with the old acceleration, kick with the new
+                vel[g, 0] += half * (ax - acc[g, 0])
+                vel[g, 1] += half * (ay - acc[g, 1])
+                omg[g] += half * (al - alp[g])
                 acc[g, 0] = ax
                 acc[g, 1] = ay
                 alp[g] = al
-                vel[g, 0] += half * ax
-                vel[g, 1] += half * ay
-                omg[g] += half * al
             elif integrator == EULER:
                 acc[g, 0] = ax
                 acc[g, 1] = ay

@@ -46,13 +46,22 @@ N_PARAMS = 6
 
 
 @nb.njit(cache=True, inline="always")
-def normal_force(law_id, law, delta, delta_rate, reduced_mass):
-    """F_n ≥ 0 [force] for overlap ``delta`` [length] and its rate [length/time]."""
+def normal_force(law_id, law, delta, delta_rate, reduced_mass, dt):
+    """F_n ≥ 0 [force] for overlap ``delta`` [length] and its rate [length/time].
+
+    Contact onset: the dashpot force jumps from 0 to γδ̇ at first touch, which a time-stepper
+    sees at a random phase of the step — an O(Δt) error in the impulse. In the first step of
+    a contact (δ < δ̇Δt: it began τ = δ/δ̇ ago) the dashpot term is weighted by (τ + Δt/2)/Δt,
+    the in-contact share of the velocity-Verlet kick window, which makes the onset impulse
+    exact to O(Δt²). Later steps are unweighted.
+    """
     kn = law[P_KN]
     if law_id == NORMAL_SPRING:
         return kn * delta
     zeta = law[P_ZETA]
     gamma = 2.0 * zeta * math.sqrt(reduced_mass * kn) if zeta >= 0.0 else law[P_GAMMA]
+    if delta_rate > 0.0 and delta < delta_rate * dt:
+        gamma *= delta / (delta_rate * dt) + 0.5
     f = kn * delta + gamma * delta_rate
     return f if f > 0.0 else 0.0
 
