@@ -289,13 +289,13 @@ class Simulation:
         self.ev_time, self.ev_grain, self.ev_vel = new_t, new_g, new_v
         self.ev_count = np.array([old], dtype=np.int64)
 
-    def _call(self, steps, compute_only=False):
+    def _call(self, steps, compute_only=False, resume=False):
         m, w = self.model, self.wall_model
         exit_y = self._exit if self._exit is not None else -np.inf
         coef = K.GEAR_COEF_DAMPED if m.velocity_dependent else K.GEAR_COEF
         return K.advance(
             steps, INTEGRATORS[self.integrator], self.dt, self.gravity, self.rotate,
-            compute_only, self.time, self.pos, self.ang, self.vel, self.omg, self.acc,
+            1 if compute_only else (2 if resume else 0), self.time, self.pos, self.ang, self.vel, self.omg, self.acc,
             self.alp, self.inv_mass, self.inv_inertia, self.active, self.shape_of, self.gvoff,
             self.wv, self.packed.vertices, self.packed.offsets, self.packed.counts,
             self.packed.radii, self.packed.bounding_radii, self.wall_a, self.wall_b,
@@ -318,9 +318,11 @@ class Simulation:
         """Advance exactly ``steps`` steps (growing lists as needed); raises on trouble."""
         self.ensure_built()
         left = int(steps)
+        resume = False
         while left > 0:
             t_start = _time.perf_counter()
-            done, code = self._call(left)
+            done, code = self._call(left, resume=resume)
+            resume = False
             self.timings["kernel_seconds"] += _time.perf_counter() - t_start
             self.timings["steps"] += int(done)
             self.timings["particle_steps"] += int(done) * int(self.active.sum())
@@ -329,7 +331,7 @@ class Simulation:
             left -= int(done)
             if code == K.RUNNING:
                 continue
-            self._handle_stop(code)
+            resume = self._handle_stop(code)
         return self
 
     def _handle_stop(self, code):
@@ -340,12 +342,14 @@ class Simulation:
             n = len(self.pos)
             pairs = max(int(other) * 2, len(self.pair_i) * 2)
             features = max(int(extra) * 2, len(self.f_side) * 2)
+            kept = int(self.counts[1])
+            keys, springs = self.old_key[:kept].copy(), self.old_spring[:kept].copy()
             self._alloc_lists(n, pairs, features)
-            self._call(0, compute_only=True)
-            return
+            self.f_key[:kept], self.f_spring[:kept], self.counts[1] = keys, springs, kept
+            return True  # the interrupted step still needs its forces and second half
         if code == K.EVENT_OVERFLOW:
-            self._alloc_events(2 * len(self.ev_time))
-            return
+            self._alloc_events(2 * len(self.ev_time) + len(self.pos))
+            return True
         if code == K.OUT_OF_DOMAIN:
             raise SimulationError(
                 f"step {step} (t = {t:.6g}): grain {g} left the domain at "
@@ -397,6 +401,9 @@ class Simulation:
     angles = property(lambda self: self.ensure_built().ang)
     velocities = property(lambda self: self.ensure_built().vel)
     omegas = property(lambda self: self.ensure_built().omg)
+    masses = property(lambda self: self.ensure_built().mass, doc="[mass], shape [N]")
+    inertias = property(lambda self: self.ensure_built().inertia,
+                        doc="moments of inertia about the centroids [mass·length²], shape [N]")
 
     @property
     def n_grains(self):

@@ -89,7 +89,7 @@ def _sum_pairs(g, g_pstart, g_plist, pair_out):
 
 
 @nb.njit(cache=True, parallel=True)
-def advance(n_steps, integrator, dt, gravity, rotate, compute_only, t0,
+def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             pos, ang, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff, wv,
             sv, s_off, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r,
             law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction,
@@ -102,8 +102,10 @@ def advance(n_steps, integrator, dt, gravity, rotate, compute_only, t0,
             ledger, diag):
     """Advance ``n_steps`` steps of ``dt`` [time]; returns (steps done, stop code).
 
-    ``compute_only``: do no step; rebuild lists and compute forces/accelerations for the
-    current state (used before the first step and after the grains change).
+    ``mode``: 0 = step; 1 = do no step, rebuild lists and compute forces/accelerations for
+    the current state (before the first step, after the grains change); 2 = finish a step
+    that a list overflow interrupted after its pre-force update (rebuild, forces, post-force
+    update), then go on.
     ``counts`` = [n_pairs, n_features, rebuilds]; ``ledger`` = [energy dissipated by contacts
     so far, elastic energy now, stop value] [energy, energy, -]; ``diag`` receives (grain, other, pair, step) of a
     stop and ``ledger[2]`` its value (overlap ratio or needed list size).
@@ -112,12 +114,14 @@ def advance(n_steps, integrator, dt, gravity, rotate, compute_only, t0,
     gx = gravity[0]
     gy = gravity[1]
     half = 0.5 * dt
+    compute_only = mode == 1
+    resume = mode == 2
     steps = 0 if compute_only else n_steps
     first = True
     done = 0
     while (first and compute_only) or done < steps:
         # ---- 1. pre-force update -------------------------------------------------------
-        if not first or not compute_only:
+        if not (first and (compute_only or resume)):
             for g in nb.prange(n):
                 g_cross[g] = -1.0
                 g_flag[g] = 0
@@ -164,24 +168,30 @@ def advance(n_steps, integrator, dt, gravity, rotate, compute_only, t0,
                              + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
                 if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
                     g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
-            # ---- 2. events, rebuild decision --------------------------------------------
+        if not (first and compute_only):
+            # ---- 2. events, rebuild decision (also when resuming an interrupted step) -----
             worst_disp = 0.0
+            crossings = 0
             for g in range(n):
                 if g_disp[g] > worst_disp:
                     worst_disp = g_disp[g]
                 if g_cross[g] >= 0.0:
-                    k = ev_count[0]
-                    if k >= ev_time.shape[0]:
-                        diag[0] = g
-                        diag[3] = done
-                        return done, EVENT_OVERFLOW
-                    ev_time[k] = t0 + (done + g_cross[g]) * dt
-                    ev_grain[k] = g
-                    ev_vel[k, 0] = vel[g, 0]
-                    ev_vel[k, 1] = vel[g, 1]
-                    ev_count[0] = k + 1
-                    exited[g] = 1
-            need_rebuild = worst_disp > 0.5 * skin
+                    crossings += 1
+            if crossings > 0:
+                if ev_count[0] + crossings > ev_time.shape[0]:
+                    diag[3] = done
+                    return done, EVENT_OVERFLOW
+                for g in range(n):
+                    if g_cross[g] >= 0.0:
+                        k = ev_count[0]
+                        ev_time[k] = t0 + (done + g_cross[g]) * dt
+                        ev_grain[k] = g
+                        ev_vel[k, 0] = vel[g, 0]
+                        ev_vel[k, 1] = vel[g, 1]
+                        ev_count[0] = k + 1
+                        exited[g] = 1
+                        g_cross[g] = -1.0
+            need_rebuild = worst_disp > 0.5 * skin or (first and resume)
         else:
             for g in nb.prange(n):
                 if active[g]:
@@ -202,7 +212,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, compute_only, t0,
                 diag[1] = np_
                 diag[2] = nf
                 diag[3] = done
-                counts[1] = 0  # springs are lost with the lists; Python rebuilds bigger
+                # old_key/old_spring still hold the springs: Python carries them into the
+                # bigger lists and resumes this step
                 return done, (OUT_OF_DOMAIN if culprit >= 0 else LIST_OVERFLOW)
             counts[0] = np_
             counts[1] = nf

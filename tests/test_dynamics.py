@@ -1,0 +1,191 @@
+"""Statics, conservation laws, convergence orders and friction, on analytic cases."""
+
+import math
+
+import numpy as np
+import pytest
+
+import spheropoly as sp
+
+
+def gas(model, n_side=4, integrator="verlet", dt=None, speed=1.0, seed=3, spin=2.0):
+    """A free gas of mixed shapes (cows, pills, hexagons, disks, stars) without gravity."""
+    rng = np.random.default_rng(seed)
+    kinds = [sp.shapes.load("cow"), sp.shapes.load("pill"),
+             sp.shapes.regular_polygon(6, 0.4, 0.08), sp.shapes.disk(0.45),
+             sp.shapes.load("star")]
+    sim = sp.Simulation(model=model, gravity=(0.0, 0.0), integrator=integrator,
+                        dt="auto" if dt is None else dt, domain=((-20, -20), (26, 26)))
+    for a in range(n_side):
+        for b in range(n_side):
+            sim.add_grain(kinds[(a * n_side + b) % len(kinds)], (1.9 * a, 1.9 * b),
+                          angle=rng.uniform(0, 2 * np.pi), velocity=rng.normal(0, speed, 2),
+                          omega=rng.normal(0, spin))
+    return sim
+
+
+def momenta(sim):
+    m = sim.masses
+    p = (m[:, None] * sim.velocities).sum(0)
+    x, v = sim.positions, sim.velocities
+    lz = float((m * (x[:, 0] * v[:, 1] - x[:, 1] * v[:, 0])).sum() + (sim.inertias * sim.omegas).sum())
+    return p, lz
+
+
+def test_square_resting_flat_is_in_static_equilibrium():
+    r, half = 0.05, 0.45
+    square = sp.shapes.rectangle(2 * half, 2 * half, r)
+    m = sp.ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=1e5,
+                        restitution=0.3, mu=0.5)
+    sim = sp.Simulation(model=m, gravity=(0.0, -9.81))
+    mass = square.mass(1.0)
+    delta_eq = mass * 9.81 / (2 * 1e5)  # two corner contacts share the weight
+    sim.add_grain(square, (0.0, half + r - delta_eq))
+    sim.add_wall((-3.0, 0.0), (3.0, 0.0))
+    sim.run(until=1.0)
+    assert abs(sim.positions[0, 0]) < 1e-12
+    assert abs(sim.angles[0]) < 1e-12 and abs(sim.omegas[0]) < 1e-12
+    assert sim.positions[0, 1] == pytest.approx(half + r - delta_eq, abs=1e-9)
+    assert np.abs(sim.velocities[0]).max() < 1e-9
+    assert sim.contact_count() == 1  # one grain–wall pair, two vertex–edge contacts
+
+
+def test_momentum_conserved_in_a_frictional_gas():
+    m = sp.ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=2e4,
+                        restitution=0.7, mu=0.4)
+    sim = gas(m)
+    p0, l0 = momenta(sim)
+    scale_p = float((sim.masses * np.hypot(*sim.velocities.T)).sum())
+    sim.run(until=1.5)
+    p1, l1 = momenta(sim)
+    assert sim.energy()["dissipated"] > 0.05 * (sim.energy()["kinetic"] + 1e-12)  # collisions
+    assert np.abs(p1 - p0).max() < 1e-12 * scale_p
+    assert abs(l1 - l0) < 1e-10 * (abs(l0) + scale_p * 5)
+
+
+def _mixed_shapes():
+    return [sp.shapes.load("cow"), sp.shapes.load("pill"), sp.shapes.regular_polygon(6, 0.4, 0.08),
+            sp.shapes.disk(0.45), sp.shapes.load("star")]
+
+
+def _energy_error(dt, seed, duration=0.3):
+    """Largest |E(t) − E(0)| / E(0) over a short elastic (N.2, frictionless) gas run."""
+    kinds = _mixed_shapes()
+    rng = np.random.default_rng(seed)
+    m = sp.ContactModel(normal="spring", tangential="none", kn=1e5)
+    sim = sp.Simulation(model=m, gravity=(0.0, 0.0), dt=dt, domain=((-20, -20), (26, 26)))
+    for a in range(4):
+        for b in range(4):
+            sim.add_grain(kinds[(a * 4 + b) % len(kinds)], (1.9 * a, 1.9 * b),
+                          angle=rng.uniform(0, 2 * np.pi), velocity=rng.normal(0, 3, 2),
+                          omega=rng.normal(0, 2))
+    e0 = sim.energy()["total"]
+    worst = 0.0
+    steps = int(round(duration / dt))
+    for _ in range(30):
+        sim.advance(steps // 30)
+        worst = max(worst, abs(sim.energy()["total"] - e0))
+    return worst / e0, sim
+
+
+def test_elastic_gas_with_cows_conserves_energy_with_dt_squared_drift():
+    # 16 grains (cows, pills, hexagons, disks, stars), ~50 collisions each run; the error of
+    # single runs is noisy (which collision happens at which phase), so we add four seeds
+    dts = np.array([2e-4, 1e-4, 5e-5])
+    total = np.zeros(3)
+    for seed in (4, 5, 6, 7):
+        errors = [_energy_error(dt, seed)[0] for dt in dts]
+        total += errors
+    slope = np.polyfit(np.log(dts), np.log(total), 1)[0]
+    assert total[0] / 4 < 1e-3
+    assert 1.6 < slope < 3.0  # Δt²
+
+
+def test_crossing_corner_event_is_bounded():
+    # Seed 3 holds one known event (see spheropoly/kernels/contact.py, "Known limit"): two
+    # cow corners cross tip to tip and the once-only vertex–vertex rule switches from one to
+    # two contacts at a finite overlap, adding ½k_nδ² to the energy. It does not shrink with
+    # Δt; it stays below the energy of one contact at the allowed overlap depth.
+    err_coarse, sim = _energy_error(2e-4, seed=3)
+    err_fine, _ = _energy_error(1e-4, seed=3)
+    one_contact = 0.5 * 1e5 * (0.02 * sim.max_overlap_fraction) ** 2
+    assert err_coarse * sim.energy()["total"] < 2 * one_contact
+    assert err_fine > 0.5 * err_coarse  # the event, not Δt, sets this error
+
+
+def _oscillator_error(integrator, dt, t_end=0.2):
+    """A disk pressed into the floor by gravity oscillates harmonically (N.2, δ > 0 always):
+    y(t) = y_eq + A cos(ωt), ω = √(k/m)."""
+    disk = sp.shapes.disk(0.5)
+    kn = 1e4
+    m = sp.ContactModel(normal="spring", kn=kn)
+    mass = disk.mass(1.0)
+    omega = math.sqrt(kn / mass)
+    y_eq = 0.5 - mass * 9.81 / kn
+    amplitude = 0.5 * mass * 9.81 / kn
+    sim = sp.Simulation(model=m, gravity=(0.0, -9.81), integrator=integrator, dt=dt)
+    sim.add_grain(disk, (0.0, y_eq + amplitude))
+    sim.add_wall((-2.0, 0.0), (2.0, 0.0))
+    steps = int(round(t_end / dt))
+    sim.run(steps=steps)
+    exact = y_eq + amplitude * math.cos(omega * steps * dt)
+    return abs(sim.positions[0, 1] - exact) / amplitude
+
+
+@pytest.mark.parametrize("integrator, order", [("euler", 1), ("verlet", 2), ("gear5", 5)])
+def test_integrator_convergence_order(integrator, order):
+    dts = [4e-4, 2e-4, 1e-4] if order < 5 else [1.6e-3, 8e-4, 4e-4]
+    errs = [_oscillator_error(integrator, dt) for dt in dts]
+    measured = np.polyfit(np.log(dts), np.log(errs), 1)[0]
+    assert measured == pytest.approx(order, abs=0.35)
+
+
+def _block_on_incline(theta_deg, mu=0.5, until=1.0):
+    """A rounded block on a plane tilted by θ (gravity tilted instead of the wall)."""
+    theta = math.radians(theta_deg)
+    g = 9.81
+    block = sp.shapes.rectangle(1.0, 0.5, 0.05)
+    m = sp.ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=1e6,
+                        restitution=0.3, mu=mu)
+    sim = sp.Simulation(model=m, gravity=(g * math.sin(theta), -g * math.cos(theta)),
+                        domain=((-5, -2), (60, 5)))
+    mass = block.mass(1.0)
+    delta = mass * g * math.cos(theta) / (2 * 1e6)
+    sim.add_grain(block, (0.0, 0.25 + 0.05 - delta))
+    sim.add_wall((-3.0, 0.0), (60.0, 0.0))
+    sim.run(until=0.1)  # let the contact settle into its sticking or sliding state
+    x0, t0, v0 = sim.positions[0, 0], sim.time, sim.velocities[0, 0]
+    sim.run(until=until)
+    return sim, x0, t0, v0, g * (math.sin(theta) - mu * math.cos(theta))
+
+
+def test_cundall_strack_holds_a_block_below_the_friction_angle():
+    sim, x0, _, _, _ = _block_on_incline(20.0)  # tan 20° = 0.36 < μ = 0.5
+    assert abs(sim.positions[0, 0] - x0) < 1e-6  # the spring holds: no creep
+    assert abs(sim.velocities[0, 0]) < 1e-5
+    assert abs(sim.angles[0]) < 1e-4
+
+
+def test_cundall_strack_block_slides_with_coulomb_acceleration():
+    sim, x0, t0, v0, a_theory = _block_on_incline(40.0)  # tan 40° = 0.84 > μ
+    t = sim.time - t0
+    a_measured = 2 * (sim.positions[0, 0] - x0 - v0 * t) / t**2
+    assert a_measured == pytest.approx(a_theory, rel=1e-2)
+    assert abs(sim.angles[0]) < 1e-3  # slides without tipping
+
+
+def test_same_input_same_trajectory_bitwise_for_any_thread_count():
+    import numba
+
+    m = sp.ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=2e4,
+                        restitution=0.7, mu=0.4)
+    runs = []
+    for threads in (numba.config.NUMBA_NUM_THREADS, 1, numba.config.NUMBA_NUM_THREADS):
+        numba.set_num_threads(threads)
+        sim = gas(m)
+        sim.run(until=0.5)
+        runs.append((sim.positions.copy(), sim.angles.copy(), sim.velocities.copy()))
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for other in runs[1:]:
+        for a, b in zip(runs[0], other):
+            assert np.array_equal(a, b)
