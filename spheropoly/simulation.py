@@ -209,9 +209,26 @@ class Simulation:
         self.gear = np.zeros((n, 6, 3))
         self._built = True
         self._call(0, compute_only=True)
+        self._check_initial_overlaps()
         if self.integrator == "gear5":
             K.init_gear(self.gear, self.pos, self.ang, self.vel, self.omg, self.acc, self.alp,
                         self.dt)
+
+    def _check_initial_overlaps(self):
+        """Refuse a start with deep overlaps: their stored energy would explode the run."""
+        n_pairs = int(self.counts[0])
+        if n_pairs == 0:
+            return
+        ratio = self.pair_out[:n_pairs, 6]
+        worst = int(np.argmax(ratio))
+        if ratio[worst] > 0.5:
+            i, j = int(self.pair_i[worst]), int(self.pair_j[worst])
+            what = f"wall {j}" if self.pair_kind[worst] == 1 else f"grain {j}"
+            self._built = False
+            raise ConfigError(
+                f"initial state: grain {i} overlaps {what} by {ratio[worst]:.2f}× the allowed "
+                f"depth ({self.max_overlap_fraction:g} × the smaller sweep radius); space the "
+                "grains out (or insert them with a scene's filling routine)")
 
     def _check_dt(self, m_min):
         # at least 10 steps per collision of the two lightest grains (m* = m/2) or with a wall

@@ -84,7 +84,7 @@ def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vy
     return fx, fy, rx, ry, spring, lost, energy, delta
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_spring,
                 pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_cnt, s_rad,
                 wall_a, wall_b, wall_r, law_gg, law_gw, normal_id, tangential_id, dt,

@@ -51,6 +51,10 @@ GEAR_COEF_DAMPED = np.array([3.0 / 20.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 
 @nb.njit(cache=True, inline="always")
 def _world_vertices(g, pos, ang, shape_of, gvoff, sv, s_off, s_cnt, wv):
     s = shape_of[g]
+    if s_cnt[s] == 1:  # a disk: its one vertex is its centre, no trigonometry
+        wv[gvoff[g], 0] = pos[g, 0]
+        wv[gvoff[g], 1] = pos[g, 1]
+        return
     c = math.cos(ang[g])
     sn = math.sin(ang[g])
     x = pos[g, 0]

@@ -1,0 +1,109 @@
+"""Benchmark: grains dropped from a loose lattice into a box and settled under gravity.
+
+The scene of issue 3: N polydisperse grains (area-equivalent diameters uniform in 0.9–1.1)
+on a loose square lattice above the floor of a box ~38 diameters wide, linear spring–dashpot
+(e = 0.5) with Cundall–Strack friction (μ = 0.5), velocity Verlet at Δt = auto.
+
+Reported per shape: particle-steps per second of the kernel loop only (compilation is done by a
+warm-up run first and never counted), contacts per grain at the end, and the error figure:
+the energy-ledger residual |ΔE_total| / E_potential dropped, where E_total = kinetic +
+rotational + elastic + potential + dissipated should stay constant.
+"""
+
+import math
+import time
+
+import numba
+import numpy as np
+
+from .model import ContactModel
+from .shapes import disk, load, regular_polygon
+from .simulation import Simulation
+
+__all__ = ["settle_scene", "run_benchmark", "SHAPES"]
+
+SHAPES = ("disk", "hexagon", "cow")
+
+
+def _shape_family(kind):
+    if kind == "disk":
+        return lambda d: disk(d / 2)
+    if kind == "hexagon":
+        base = regular_polygon(6, 1.0, 0.1)
+        return lambda d: base.scaled(d / base.equivalent_diameter)
+    if kind == "cow":
+        base = load("cow")
+        return lambda d: base.scaled(d / base.equivalent_diameter)
+    raise ValueError(f"unknown benchmark shape {kind!r}; use one of {SHAPES}")
+
+
+def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7):
+    """The benchmark scene (a Simulation, not yet run). Lengths in grain diameters."""
+    rng = np.random.default_rng(seed)
+    family = _shape_family(kind)
+    # a few discrete sizes spread over 0.9–1.1 keep the shape list short
+    diameters = np.linspace(0.9, 1.1, sizes)
+    shapes = [family(d) for d in diameters]
+    pick = rng.integers(0, sizes, n)
+    model = ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=2e5,
+                         restitution=0.5, mu=0.5)
+    spacing = 2.2 * max(s.bounding_radius for s in shapes)  # loose: no two grains touch
+    per_row = int((width - spacing) // spacing)
+    top = spacing * (n // per_row + 2)
+    sim = Simulation(model=model, gravity=(0.0, -9.81), dt="auto",
+                     domain=((-1.0, -1.0), (width + 1.0, top + 2.0)))
+    for k in range(n):
+        row, col = divmod(k, per_row)
+        x = spacing * (col + 1) + rng.uniform(-0.05, 0.05)
+        y = spacing * (row + 1)
+        sim.add_grain(shapes[pick[k]], (x, y), angle=rng.uniform(0, 2 * math.pi))
+    sim.add_wall((0.0, 0.0), (width, 0.0))
+    sim.add_wall((0.0, 0.0), (0.0, top))
+    sim.add_wall((width, 0.0), (width, top))
+    return sim
+
+
+def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20):
+    """Run one benchmark; returns a dict of figures (see module docstring)."""
+    if threads is not None:
+        numba.set_num_threads(threads)
+    warm = settle_scene(kind, n=min(n, 200))
+    warm.run(steps=warmup_steps)  # compiles (or loads the cache); not timed
+    sim = settle_scene(kind, n=n)
+    sim.ensure_built()
+    e0 = sim.energy()
+    steps = int(math.ceil(duration / sim.dt))
+    wall = time.perf_counter()
+    sim.run(steps=steps)
+    wall = time.perf_counter() - wall
+    e1 = sim.energy()
+    dropped = e0["potential"] - e1["potential"]
+    return {
+        "shape": kind,
+        "grains": n,
+        "vertices_per_grain": float(np.mean([s.n_vertices for s in sim.shapes])),
+        "threads": numba.get_num_threads(),
+        "dt": sim.dt,
+        "steps": steps,
+        "simulated_time": steps * sim.dt,
+        "kernel_seconds": sim.timings["kernel_seconds"],
+        "wall_seconds": wall,
+        "particle_steps_per_second": sim.timings["particle_steps"] / sim.timings["kernel_seconds"],
+        "list_rebuilds": int(sim.counts[2]),
+        "contacts_per_grain": 2.0 * sim.contact_count() / n,
+        "kinetic_over_dropped": (e1["kinetic"] + e1["rotational"]) / dropped,
+        "energy_residual": abs(e1["total"] - e0["total"]) / dropped,
+    }
+
+
+def format_table(rows):
+    head = ("| shape | grains | vertices | threads | Δt | steps | particle-steps/s | "
+            "rebuilds | contacts/grain | KE/ΔE_pot | energy residual |")
+    lines = [head, "|" + "---|" * 11]
+    for r in rows:
+        lines.append(
+            f"| {r['shape']} | {r['grains']} | {r['vertices_per_grain']:.0f} | {r['threads']} | "
+            f"{r['dt']:.3g} | {r['steps']} | {r['particle_steps_per_second']:.3g} | "
+            f"{r['list_rebuilds']} | {r['contacts_per_grain']:.2f} | "
+            f"{r['kinetic_over_dropped']:.2g} | {r['energy_residual']:.2g} |")
+    return "\n".join(lines)
