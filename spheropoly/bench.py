@@ -37,7 +37,7 @@ def _shape_family(kind):
     raise ValueError(f"unknown benchmark shape {kind!r}; use one of {SHAPES}")
 
 
-def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7):
+def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7, skin=None):
     """The benchmark scene (a Simulation, not yet run). Lengths in grain diameters."""
     rng = np.random.default_rng(seed)
     family = _shape_family(kind)
@@ -50,7 +50,7 @@ def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7):
     spacing = 2.2 * max(s.bounding_radius for s in shapes)  # loose: no two grains touch
     per_row = int((width - spacing) // spacing)
     top = spacing * (n // per_row + 2)
-    sim = Simulation(model=model, gravity=(0.0, -9.81), dt="auto",
+    sim = Simulation(model=model, gravity=(0.0, -9.81), dt="auto", skin=skin,
                      domain=((-1.0, -1.0), (width + 1.0, top + 2.0)))
     for k in range(n):
         row, col = divmod(k, per_row)
@@ -63,13 +63,13 @@ def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7):
     return sim
 
 
-def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20):
+def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, skin=None):
     """Run one benchmark; returns a dict of figures (see module docstring)."""
     if threads is not None:
         numba.set_num_threads(threads)
     warm = settle_scene(kind, n=min(n, 200))
     warm.run(steps=warmup_steps)  # compiles (or loads the cache); not timed
-    sim = settle_scene(kind, n=n)
+    sim = settle_scene(kind, n=n, skin=skin)
     sim.ensure_built()
     e0 = sim.energy()
     steps = int(math.ceil(duration / sim.dt))

@@ -1,7 +1,9 @@
 """The ``spheropoly`` command line, a thin layer over the Python API.
 
 Bad input prints one line ``spheropoly: error: …`` naming the file, the field and the fix, and
-exits with code 2 before anything is written.
+exits with code 2 before anything is written. A run that goes unstable prints
+``spheropoly: run stopped: …`` (which grains, which step, the likely cause) and exits with 3;
+what it had saved stays on disk.
 """
 
 import argparse
@@ -10,7 +12,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .errors import SpheropolyError
+from .errors import SimulationError, SpheropolyError
 
 __all__ = ["main"]
 
@@ -86,6 +88,10 @@ def build_parser():
     _add_shape_options(show)
     show.add_argument("--out", help="picture to write (.png/.pdf/.svg); default NAME.png")
     show.set_defaults(func=_cmd_shape_show)
+
+    from . import cli_sim
+
+    cli_sim.add_commands(sub)
     return parser
 
 
@@ -98,6 +104,9 @@ def main(argv=None):
     except SpheropolyError as exc:
         print(f"spheropoly: error: {exc}", file=sys.stderr)
         return 2
+    except SimulationError as exc:
+        print(f"spheropoly: run stopped: {exc}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print("spheropoly: interrupted", file=sys.stderr)
         return 130

@@ -188,6 +188,8 @@ class Simulation:
         self.wall_a = np.array([x[0] for x in w]).reshape(-1, 2)
         self.wall_b = np.array([x[1] for x in w]).reshape(-1, 2)
         self.wall_r = np.array([x[2] for x in w], dtype=float)
+        if not hasattr(self, "wall_on") or len(self.wall_on) != len(w):
+            self.wall_on = np.ones(len(w), dtype=np.int8)
 
         m_min = float(self.mass.min())
         auto = 0.1 * math.sqrt(m_min / max(self.model.kn, self.wall_model.kn))
@@ -316,7 +318,7 @@ class Simulation:
             self.alp, self.inv_mass, self.inv_inertia, self.active, self.shape_of, self.gvoff,
             self.wv, self.packed.vertices, self.packed.offsets, self.packed.counts,
             self.packed.radii, self.packed.bounding_radii, self.wall_a, self.wall_b,
-            self.wall_r, m.params(), w.params(), m.normal_id, m.tangential_id,
+            self.wall_r, self.wall_on, m.params(), w.params(), m.normal_id, m.tangential_id,
             self.max_overlap_fraction, self.gear, coef, self.domain, self.skin, self.cell_head,
             self.cell_next, self.pair_i, self.pair_j, self.pair_kind, self.f_start, self.f_side,
             self.f_v, self.f_e, self.f_key, self.f_spring, self.old_key, self.old_spring,
@@ -324,6 +326,42 @@ class Simulation:
             self.pair_out, self.g_flag, self.g_disp, self.g_cross, exit_y,
             self._exit is not None, self.exited, self.ev_time, self.ev_grain, self.ev_vel,
             self.ev_count, self.ledger, self.diag)
+
+    # ---- changing the scene between chunks ----------------------------------------------
+    def refresh(self):
+        """Rebuild lists and forces for the current state (after the scene changed)."""
+        self.ensure_built()
+        self._call(0, compute_only=True)
+        if self.integrator == "gear5":
+            K.init_gear(self.gear, self.pos, self.ang, self.vel, self.omg, self.acc, self.alp,
+                        self.dt)
+        return self
+
+    def set_wall_active(self, index, active):
+        """Switch a wall on or off (a silo gate); contacts of other pairs keep their history."""
+        self.ensure_built()
+        self.wall_on[int(index)] = 1 if active else 0
+        return self.refresh()
+
+    def deactivate(self, ids):
+        """Take grains out of the simulation (they keep their index, their last state and
+        their exit record)."""
+        self.ensure_built()
+        self.active[np.asarray(ids, dtype=np.int64)] = 0
+        return self.refresh()
+
+    def place(self, ids, positions, angles=None):
+        """Move grains to new positions at rest (reinjection); they may exit again."""
+        self.ensure_built()
+        ids = np.asarray(ids, dtype=np.int64)
+        self.pos[ids] = np.asarray(positions, float).reshape(-1, 2)
+        if angles is not None:
+            self.ang[ids] = angles
+        self.vel[ids] = 0.0
+        self.omg[ids] = 0.0
+        self.exited[ids] = 0
+        self.active[ids] = 1
+        return self.refresh()
 
     # ---- running ----------------------------------------------------------------------
     def ensure_built(self):

@@ -122,12 +122,13 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
 
 @nb.njit(cache=True)
 def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r,
-            domain, skin, cell_head, cell_next,
+            wall_on, domain, skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
             old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, scratch):
     """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
 
-    Inactive grains (``active[i] == 0``: removed from a silo) take no part. Walls are keyed
+    Inactive grains (``active[i] == 0``: removed from a silo) and switched-off walls
+    (``wall_on[w] == 0``: an opened gate) take no part. Walls are keyed
     as body ``n + w`` so that keys stay sorted and unique.
 
     ``scratch`` is an int64 work array of length ≥ 2·max vertices + N.
@@ -211,6 +212,8 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
                                    f_key, nf, cap_f, vbuf, ebuf)
             np_ += 1
         for w in range(n_walls):
+            if not wall_on[w]:
+                continue
             d = _point_segment_distance(xi, yi, wall_a[w, 0], wall_a[w, 1], wall_b[w, 0],
                                         wall_b[w, 1])
             if d >= bi + wall_r[w] + skin:

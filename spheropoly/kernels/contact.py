@@ -179,6 +179,9 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
             endpoint = True
             end_x = qx
             end_y = qy
+            if (px - qx) * (px - qx) + (py - qy) * (py - qy) >= (ri + rj) * (ri + rj):
+                f_spring[f] = 0.0
+                continue
         else:
             if side == 0 and kind == KIND_WALL:
                 ax = wall_a[j, 0]
@@ -209,6 +212,9 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
             else:
                 qx = ax + t * ex
                 qy = ay + t * ey
+            if (px - qx) * (px - qx) + (py - qy) * (py - qy) >= (ri + rj) * (ri + rj):
+                f_spring[f] = 0.0  # apart: the common case, decided before any other work
+                continue
             if endpoint:
                 # a polygon's edge end counts only from the edge that starts there (t ≤ 0),
                 # and only if P is in that corner's vertex region (beyond the previous edge)

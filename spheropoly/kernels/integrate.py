@@ -95,7 +95,7 @@ def _sum_pairs(g, g_pstart, g_plist, pair_out):
 @nb.njit(cache=True, parallel=True)
 def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             pos, ang, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff, wv,
-            sv, s_off, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r,
+            sv, s_off, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on,
             law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction,
             gear, gear_coef,
             domain, skin, cell_head, cell_next,
@@ -208,7 +208,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 old_spring[f] = f_spring[f]
             code, np_, nf, culprit = rebuild(
                 pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b,
-                wall_r, domain, skin, cell_head, cell_next, pair_i, pair_j, pair_kind, f_start,
+                wall_r, wall_on, domain, skin, cell_head, cell_next, pair_i, pair_j, pair_kind, f_start,
                 f_side, f_v, f_e, f_key, f_spring, old_key, old_spring, nf_old, g_pstart,
                 g_plist, pos_ref, ang_ref, scratch)
             if code != REBUILD_OK:

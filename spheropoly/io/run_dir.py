@@ -1,0 +1,115 @@
+"""A run directory: resolved config, trajectory (HDF5), exit events (CSV), summary (JSON).
+
+Everything is written as it goes and flushed: a killed run keeps its config, every saved
+frame and every exit recorded so far. An existing non-empty directory is never overwritten
+unless asked (``overwrite=True``).
+
+Layout::
+
+    DIR/config.toml      the scene as run, with all defaults filled in
+    DIR/trajectory.h5    /time [F], /positions [F, N, 2], /angles [F, N], /active [F, N];
+                         /shapes/k/vertices, attrs radius, name; /grain_shape [N]; units in attrs
+    DIR/exits.csv        time,grain,shape,vx,vy  (time since the gate opened)
+    DIR/summary.json     version, seed, model, dt, kernel choice, timings, accounting, results
+"""
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from ..errors import ConfigError
+
+__all__ = ["RunDirectory"]
+
+
+class RunDirectory:
+    """Writer for one run's outputs (see module docstring)."""
+
+    def __init__(self, path, overwrite=False):
+        self.path = Path(path)
+        if self.path.exists() and not self.path.is_dir():
+            raise ConfigError(f"--out {self.path}: exists and is not a folder; pick another path")
+        if self.path.is_dir() and any(self.path.iterdir()) and not overwrite:
+            raise ConfigError(f"--out {self.path}: folder exists and is not empty; nothing was "
+                              "written — pick a new folder or pass --overwrite")
+        self.path.mkdir(parents=True, exist_ok=True)
+        self._h5 = None
+        self._exits = None
+
+    def write_text(self, name, text):
+        tmp = self.path / (name + ".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, self.path / name)
+
+    def write_summary(self, summary):
+        self.write_text("summary.json", json.dumps(summary, indent=2, default=_jsonable))
+
+    def open_trajectory(self, shapes, grain_shape, labels):
+        """Create trajectory.h5 for N grains of the given unique shapes."""
+        f = h5py.File(self.path / "trajectory.h5", "w")
+        n = len(grain_shape)
+        f.attrs["description"] = "spheropoly trajectory: one frame every save_every steps"
+        f.attrs["units"] = "lengths [length], angles [rad], time [time]"
+        for name, shape in (("positions", (0, n, 2)), ("angles", (0, n))):
+            f.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:], dtype="f8",
+                             chunks=(1,) + shape[1:])
+        f.create_dataset("active", shape=(0, n), maxshape=(None, n), dtype="u1", chunks=(1, n))
+        f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
+        f["time"].attrs["meaning"] = "simulation time; the gate opened at attrs['t_open']"
+        group = f.create_group("shapes")
+        for k, s in enumerate(shapes):
+            g = group.create_group(str(k))
+            g.create_dataset("vertices", data=s.vertices)
+            g.attrs["radius"] = s.radius
+            g.attrs["name"] = s.name
+        f.create_dataset("grain_shape", data=np.asarray(grain_shape, dtype=np.int64))
+        f.create_dataset("grain_label", data=np.array(labels, dtype=h5py.string_dtype()))
+        f.flush()
+        self._h5 = f
+        return f
+
+    def save_frame(self, time, positions, angles, active):
+        f = self._h5
+        k = f["time"].shape[0]
+        for name, value in (("time", time), ("positions", positions), ("angles", angles),
+                            ("active", active)):
+            ds = f[name]
+            ds.resize(k + 1, axis=0)
+            ds[k] = value
+        f.flush()
+
+    def set_attr(self, key, value):
+        if self._h5 is not None:
+            self._h5.attrs[key] = value
+            self._h5.flush()
+
+    def append_exits(self, times, grains, labels, vx, vy):
+        new = self._exits is None
+        if new:
+            self._exits = open(self.path / "exits.csv", "w", newline="")
+            self._writer = csv.writer(self._exits)
+            self._writer.writerow(["time", "grain", "shape", "vx", "vy"])
+        for row in zip(times, grains, labels, vx, vy):
+            self._writer.writerow([f"{row[0]:.9g}", int(row[1]), row[2], f"{row[3]:.6g}",
+                                   f"{row[4]:.6g}"])
+        self._exits.flush()
+
+    def close(self):
+        if self._h5 is not None:
+            self._h5.close()
+            self._h5 = None
+        if self._exits is None:
+            self.append_exits([], [], [], [], [])
+        self._exits.close()
+
+
+def _jsonable(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)

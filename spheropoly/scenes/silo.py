@@ -1,0 +1,352 @@
+"""A 2D silo discharging under gravity: geometry, filling behind a gate, discharge.
+
+Geometry (lengths in the grains' units, y up, outlet plane at y = 0):
+
+    x = 0                                   x = W
+      |                                       |        side walls up to y = H
+      |                                       |
+       \\____________        ____________/          flat bottom (or a hopper of angle α)
+                    c−D/2  c+D/2                      outlet of width D centred at c
+
+The bottom is two wall segments whose inner end points are the outlet corners: real corners
+for the contact kernel, not a gap in a line. A gate (one more wall across the outlet) holds the
+grains while they are inserted and settle; opening it is t = 0.
+
+Filling: grains are inserted at random, non-overlapping (bounding circles + a gap), in a band
+about four diameters deep just above the pile (so that they land softly), in batches that fall
+in between, until all are in; then the pile settles until its kinetic energy per grain is below
+``settle_energy`` × m g d (at most ``max_settle`` time units).
+
+Discharge: exits are recorded by the kernel at full Δt precision (time, grain, velocity) when a
+grain's centre crosses the outlet plane downwards. Grains that fell ``remove_depth`` below it
+are removed, or, with ``reinject``, put back at rest at a random free spot near the top.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..model import ContactModel
+from ..simulation import Simulation
+
+__all__ = ["SiloGeometry", "GrainMix", "Silo"]
+
+
+@dataclass(frozen=True)
+class SiloGeometry:
+    """Silo walls. width, height, outlet, outlet_offset (of the outlet centre from the middle),
+    wall_radius [length]; hopper_angle [degrees from horizontal] or None for a flat bottom."""
+
+    width: float
+    height: float
+    outlet: float
+    outlet_offset: float = 0.0
+    hopper_angle: float | None = None
+    wall_radius: float = 0.0
+
+    def check(self, source="silo"):
+        for name in ("width", "height", "outlet"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"{source} [{name}]: must be a length > 0, got {value!r}")
+        if self.outlet >= self.width:
+            raise ConfigError(f"{source} [outlet]: {self.outlet} is not narrower than the silo "
+                              f"(width {self.width}); give outlet < width")
+        lo, hi = self.outlet_corners
+        if lo < 0 or hi > self.width:
+            raise ConfigError(f"{source} [outlet_offset]: the outlet [{lo:g}, {hi:g}] leaves "
+                              f"the bottom [0, {self.width:g}]; reduce |outlet_offset|")
+        if self.hopper_angle is not None and not (0 < self.hopper_angle < 80):
+            raise ConfigError(f"{source} [hopper_angle]: must lie in (0, 80) degrees, got "
+                              f"{self.hopper_angle!r}")
+        if not (np.isfinite(self.wall_radius) and self.wall_radius >= 0):
+            raise ConfigError(f"{source} [wall_radius]: must be ≥ 0, got {self.wall_radius!r}")
+        return self
+
+    @property
+    def outlet_corners(self):
+        c = 0.5 * self.width + self.outlet_offset
+        return c - 0.5 * self.outlet, c + 0.5 * self.outlet
+
+    def bottom_heights(self):
+        """Height of the bottom at the left and right walls (0 for a flat bottom)."""
+        if self.hopper_angle is None:
+            return 0.0, 0.0
+        t = math.tan(math.radians(self.hopper_angle))
+        lo, hi = self.outlet_corners
+        return lo * t, (self.width - hi) * t
+
+    def segments(self):
+        """Wall segments (start, end): left, right, two bottom pieces; then the gate."""
+        lo, hi = self.outlet_corners
+        h_left, h_right = self.bottom_heights()
+        w, h = self.width, self.height
+        walls = [((0.0, h_left), (0.0, h)), ((w, h_right), (w, h)),
+                 ((0.0, h_left), (lo, 0.0)), ((hi, 0.0), (w, h_right))]
+        gate = ((lo, 0.0), (hi, 0.0))
+        return walls, gate
+
+
+@dataclass
+class GrainMix:
+    """Grains to fill the silo with.
+
+    shapes: list of (Shape, number fraction); each shape is rescaled per grain to an
+      area-equivalent diameter drawn uniformly from diameter × (1 ± dispersion).
+    count: number of grains. density [mass/length²].
+    """
+
+    shapes: list
+    count: int
+    diameter: float = 1.0
+    dispersion: float = 0.0
+    density: float = 1.0
+    size_classes: int = 5
+    labels: list = field(default_factory=list)
+
+    def check(self, geometry, source="grains"):
+        if int(self.count) != self.count or self.count < 1:
+            raise ConfigError(f"{source} [count]: must be a whole number ≥ 1, got {self.count!r}")
+        if not (np.isfinite(self.diameter) and self.diameter > 0):
+            raise ConfigError(f"{source} [diameter]: must be > 0, got {self.diameter!r}")
+        if not (0 <= self.dispersion < 0.5):
+            raise ConfigError(f"{source} [dispersion]: must lie in [0, 0.5), got "
+                              f"{self.dispersion!r}")
+        fractions = np.array([f for _, f in self.shapes], dtype=float)
+        if len(fractions) == 0 or (fractions < 0).any() or fractions.sum() <= 0:
+            raise ConfigError(f"{source} [fraction]: give at least one shape with a fraction > 0")
+        biggest = self.diameter * (1 + self.dispersion) * max(
+            s.bounding_radius / s.equivalent_diameter for s, _ in self.shapes) * 2
+        if biggest >= geometry.width / 3:
+            raise ConfigError(f"{source} [diameter]: grains of up to {biggest:.3g} across do "
+                              f"not fit a silo {geometry.width:g} wide; make the silo wider "
+                              "than 3 grains or the grains smaller")
+        largest = self.diameter * (1 + self.dispersion)
+        if largest >= geometry.outlet:
+            raise ConfigError(f"{source} [diameter]: grains up to {largest:.3g} in diameter can "
+                              f"never pass an outlet of {geometry.outlet:g}; widen the outlet or "
+                              "use smaller grains")
+        return self
+
+    def draw(self, rng):
+        """Per grain: (shape, label); shapes of the same class are shared objects."""
+        fractions = np.array([f for _, f in self.shapes], dtype=float)
+        fractions /= fractions.sum()
+        counts = np.floor(fractions * self.count).astype(int)
+        counts[np.argmax(fractions)] += self.count - counts.sum()
+        diameters = (self.diameter * (1 + self.dispersion * np.linspace(-1, 1, self.size_classes))
+                     if self.dispersion > 0 else np.array([self.diameter]))
+        grains = []
+        for k, ((shape, _), n) in enumerate(zip(self.shapes, counts)):
+            label = self.labels[k] if k < len(self.labels) else shape.name
+            scaled = [shape.scaled(d / shape.equivalent_diameter) for d in diameters]
+            for _ in range(n):
+                grains.append((scaled[rng.integers(len(scaled))], label))
+        order = rng.permutation(len(grains))
+        return [grains[k] for k in order]
+
+
+class Silo:
+    """Build, fill and discharge one silo. See the module docstring for the procedure."""
+
+    def __init__(self, geometry, grains, model, *, wall_model=None, dt="auto", seed=0,
+                 gravity=9.81, reinject=False, remove_depth=None, integrator="verlet"):
+        self.geometry = geometry.check()
+        self.grains = grains.check(geometry)
+        self.seed = int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.reinject = bool(reinject)
+        drawn = grains.draw(self.rng)
+        self.shapes = [s for s, _ in drawn]
+        self.labels = [lab for _, lab in drawn]
+        self.reach = max(s.bounding_radius for s in self.shapes)
+        self.remove_depth = 3 * grains.diameter if remove_depth is None else float(remove_depth)
+        self.insert_band = 4 * grains.diameter + 2 * self.reach
+        below = self.remove_depth + 6 * self.reach + 5 * grains.diameter
+        self.sim = Simulation(model=model, wall_model=wall_model, gravity=(0.0, -gravity),
+                              dt=dt, integrator=integrator,
+                              domain=((-2 * self.reach, -below),
+                                      (geometry.width + 2 * self.reach,
+                                       geometry.height + 4 * self.reach)))
+        walls, gate = geometry.segments()
+        for a, b in walls:
+            self.sim.add_wall(a, b, radius=geometry.wall_radius)
+        self.gate = self.sim.add_wall(*gate, radius=geometry.wall_radius)
+        self.inserted = 0
+        self.removed = 0
+        self.reinjected = 0
+        self.t_open = None
+        self.fill_time = 0.0
+
+    # ---- filling ----------------------------------------------------------------------
+    def _free_spots(self, shapes, y_low, occupied, gap, y_high=None):
+        """Random non-overlapping positions in [y_low, y_high] for as many of ``shapes`` as
+        fit (bounding circles plus ``gap`` apart)."""
+        g = self.geometry
+        y_high = g.height if y_high is None else min(y_high, g.height)
+        placed = []
+        pts = list(occupied)
+        for shape in shapes:
+            rad = shape.bounding_radius + gap
+            if y_high - rad <= y_low + rad:
+                break
+            ok = False
+            for _ in range(60):
+                x = self.rng.uniform(rad, g.width - rad)
+                y = self.rng.uniform(y_low + rad, y_high - rad)
+                if all((x - px) ** 2 + (y - py) ** 2 > (rad + pr) ** 2 for px, py, pr in pts):
+                    ok = True
+                    break
+            if not ok:
+                break
+            pts.append((x, y, rad))
+            placed.append((x, y))
+        return placed
+
+    def _pile_top(self):
+        """Top of the resting pile: highest slow grain centre + the largest reach [length]."""
+        sim = self.sim
+        floor = max(self.geometry.bottom_heights())
+        if not sim.n_grains:
+            return floor
+        act = sim.active.astype(bool)
+        slow = act & (np.hypot(*sim.velocities.T) < 0.3 * math.sqrt(9.81 * self.grains.diameter))
+        return max(floor, float(sim.positions[slow, 1].max()) + self.reach) if slow.any() \
+            else floor
+
+    def fill(self, settle_energy=1e-3, max_time=60.0, max_settle=3.0, progress=None):
+        """Insert all grains behind the closed gate and let them settle; returns self.
+
+        Batches go to random non-overlapping spots between the pile top and the top of the
+        walls; each batch falls for a while before the next.
+        """
+        gap = 0.05 * self.grains.diameter
+        todo = list(range(len(self.shapes)))
+        sim = self.sim
+        start = sim.time
+        while todo:
+            y_low = self._pile_top()
+            if y_low + 2.5 * self.reach > self.geometry.height:
+                raise ConfigError(f"silo [height]: {len(todo)} of {len(self.shapes)} grains do "
+                                  f"not fit below the top of the walls ({self.geometry.height:g});"
+                                  " make the silo taller or use fewer grains")
+            occupied = []
+            if sim.n_grains:
+                act = sim.active.astype(bool)
+                occupied = [(x, y, self.shapes[k].bounding_radius + gap)
+                            for k, (x, y) in enumerate(sim.positions)
+                            if act[k] and y > y_low - 2 * self.reach]
+            # a low band: grains dropped from high up would hit the pile too hard
+            spots = self._free_spots([self.shapes[k] for k in todo], y_low, occupied, gap,
+                                     y_high=y_low + self.insert_band)
+            if spots:
+                batch, todo = todo[:len(spots)], todo[len(spots):]
+                angles = self.rng.uniform(0, 2 * math.pi, len(batch))
+                sim.add_grains([self.shapes[k] for k in batch], spots, angles=angles,
+                               density=self.grains.density)
+                self.inserted += len(batch)
+                sim.ensure_built()
+                if progress:
+                    progress(self.inserted, len(self.shapes))
+            if sim.time - start > max_time:
+                raise ConfigError(f"silo: filling did not finish in {max_time:g} time units; "
+                                  "make the silo taller or use fewer grains")
+            if todo:
+                sim.run(until=sim.time + 0.3)
+        # settle until the kinetic energy per grain is small against m g d
+        scale = self.grains.density * self.grains.diameter ** 3 * 9.81 * len(self.shapes)
+        settle_start = sim.time
+        while sim.time - start < max_time and sim.time - settle_start < max_settle:
+            sim.run(until=sim.time + 0.2)
+            e = sim.energy()
+            if (e["kinetic"] + e["rotational"]) < settle_energy * scale:
+                break
+        self.fill_time = sim.time - start
+        return self
+
+    # ---- discharge --------------------------------------------------------------------
+    def open(self):
+        """Open the gate: t = 0 of the discharge."""
+        self.sim.set_exit_line(0.0)
+        self.sim.set_wall_active(self.gate, False)
+        self.t_open = self.sim.time
+        return self
+
+    def packing_fraction(self):
+        """Area fraction of grains in the band 2–6 grain diameters above the bottom."""
+        d = self.grains.diameter
+        y0, y1 = max(self.geometry.bottom_heights()) + 2 * d, max(
+            self.geometry.bottom_heights()) + 6 * d
+        act = self.sim.active.astype(bool)
+        y = self.sim.positions[:, 1]
+        inside = act & (y > y0) & (y < y1)
+        area = sum(self.shapes[k].area for k in np.flatnonzero(inside))
+        return area / ((y1 - y0) * self.geometry.width)
+
+    def _recycle(self):
+        """Remove (or reinject) grains that fell below the outlet; returns how many."""
+        sim = self.sim
+        gone = np.flatnonzero(sim.active.astype(bool) & (sim.positions[:, 1] < -self.remove_depth))
+        if len(gone) == 0:
+            return 0
+        if not self.reinject:
+            self.removed += len(gone)
+            sim.deactivate(gone)
+            return len(gone)
+        act = sim.active.astype(bool)
+        act[gone] = False
+        top = self.geometry.height
+        occupied = [(x, y, self.shapes[k].bounding_radius) for k, (x, y) in
+                    enumerate(sim.positions) if act[k] and y > top - 6 * self.reach]
+        band = top - 4 * self.reach
+        spots = self._free_spots([self.shapes[k] for k in gone], band, occupied,
+                                 0.05 * self.grains.diameter)
+        placed = gone[:len(spots)]
+        if len(placed):
+            sim.place(placed, spots, angles=self.rng.uniform(0, 2 * math.pi, len(placed)))
+            self.reinjected += len(placed)
+        rest = gone[len(spots):]
+        if len(rest):  # no room at the top this time: take them out instead
+            self.removed += len(rest)
+            sim.deactivate(rest)
+        return len(gone)
+
+    def in_silo(self):
+        """Active grains whose centre is above the outlet plane."""
+        return int((self.sim.active.astype(bool) & (self.sim.positions[:, 1] >= 0.0)).sum())
+
+    def accounting(self):
+        """Particle accounting: in silo + exited and falling + removed = inserted
+        (+ reinjected, which re-enter the silo)."""
+        falling = int((self.sim.active.astype(bool) & (self.sim.positions[:, 1] < 0.0)).sum())
+        return {"inserted": self.inserted, "in_silo": self.in_silo(),
+                "below_outlet": falling, "removed": self.removed,
+                "reinjected": self.reinjected,
+                "exits": int(self.sim.ev_count[0])}
+
+    def check_accounting(self):
+        """Raise if grains were lost or invented; returns the accounting."""
+        a = self.accounting()
+        if a["in_silo"] + a["below_outlet"] + a["removed"] != a["inserted"]:
+            raise AssertionError(f"particle accounting broken: {a}")
+        sim = self.sim
+        back_up = int((sim.active.astype(bool) & (sim.exited == 1)
+                       & (sim.positions[:, 1] >= 0.0)).sum())
+        if a["exits"] != a["below_outlet"] + a["removed"] + a["reinjected"] + back_up:
+            raise AssertionError(f"exit events do not match the grains that left: {a}")
+        return a
+
+    def exits(self):
+        """Exit events since the gate opened: time [time since opening], grain, label, vx, vy."""
+        ev = self.sim.exit_events()
+        t = ev["time"] - (self.t_open or 0.0)
+        return {"time": t, "grain": ev["grain"], "label": [self.labels[g] for g in ev["grain"]],
+                "vx": ev["velocity"][:, 0], "vy": ev["velocity"][:, 1]}
+
+    @staticmethod
+    def default_model():
+        return ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=5e5,
+                            restitution=0.5, mu=0.5)
+
