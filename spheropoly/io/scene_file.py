@@ -62,6 +62,8 @@ _SHAPE_KEYS = {"name": str, "fraction": _NUM, "radius": _NUM}
 
 def _type_name(types):
     types = types if isinstance(types, tuple) else (types,)
+    if float in types:  # an integer is a number too
+        types = tuple(t for t in types if t is not int)
     names = {int: "integer", float: "number", str: "string", bool: "true/false", list: "list"}
     return " or ".join(dict.fromkeys(names[t] for t in types))
 
@@ -94,7 +96,7 @@ def _check_shapes(source, value):
         if "name" not in entry:
             raise ConfigError(f"{where}: missing 'name' (a library shape or an outline file)")
         for key, types in _SHAPE_KEYS.items():
-            if key in entry:
+            if entry.get(key) is not None:
                 _check_value(f"{where}.{key}", entry[key], types,
                              "positive" if key != "name" else None)
     return [{"name": e["name"], "fraction": float(e.get("fraction", 1.0)),

@@ -176,6 +176,7 @@ class Silo:
         self.gate = self.sim.add_wall(*gate, radius=geometry.wall_radius)
         self.inserted = 0
         self.removed = 0
+        self.waiting = []  # exited grains waiting for room at the top (reinjection)
         self.reinjected = 0
         self.t_open = None
         self.fill_time = 0.0
@@ -286,31 +287,35 @@ class Silo:
         return area / ((y1 - y0) * self.geometry.width)
 
     def _recycle(self):
-        """Remove (or reinject) grains that fell below the outlet; returns how many."""
+        """Remove (or reinject) grains that fell below the outlet; returns how many left.
+
+        Reinjected grains go to random free spots in a band at the top of the silo, at rest;
+        grains that find no room wait (out of the simulation) for the next chance, so none is
+        ever lost and N stays constant.
+        """
         sim = self.sim
         gone = np.flatnonzero(sim.active.astype(bool) & (sim.positions[:, 1] < -self.remove_depth))
-        if len(gone) == 0:
-            return 0
         if not self.reinject:
-            self.removed += len(gone)
-            sim.deactivate(gone)
+            if len(gone):
+                self.removed += len(gone)
+                sim.deactivate(gone)
             return len(gone)
+        if len(gone):
+            sim.deactivate(gone)
+            self.waiting.extend(int(g) for g in gone)
+        if not self.waiting:
+            return 0
         act = sim.active.astype(bool)
-        act[gone] = False
         top = self.geometry.height
-        occupied = [(x, y, self.shapes[k].bounding_radius) for k, (x, y) in
-                    enumerate(sim.positions) if act[k] and y > top - 6 * self.reach]
-        band = top - 4 * self.reach
-        spots = self._free_spots([self.shapes[k] for k in gone], band, occupied,
+        band = top - 2 * self.insert_band
+        occupied = [(x, y, self.shapes[k].bounding_radius + 0.05 * self.grains.diameter)
+                    for k, (x, y) in enumerate(sim.positions) if act[k] and y > band - self.reach]
+        spots = self._free_spots([self.shapes[k] for k in self.waiting], band, occupied,
                                  0.05 * self.grains.diameter)
-        placed = gone[:len(spots)]
-        if len(placed):
+        placed, self.waiting = self.waiting[:len(spots)], self.waiting[len(spots):]
+        if placed:
             sim.place(placed, spots, angles=self.rng.uniform(0, 2 * math.pi, len(placed)))
             self.reinjected += len(placed)
-        rest = gone[len(spots):]
-        if len(rest):  # no room at the top this time: take them out instead
-            self.removed += len(rest)
-            sim.deactivate(rest)
         return len(gone)
 
     def in_silo(self):
@@ -318,23 +323,26 @@ class Silo:
         return int((self.sim.active.astype(bool) & (self.sim.positions[:, 1] >= 0.0)).sum())
 
     def accounting(self):
-        """Particle accounting: in silo + exited and falling + removed = inserted
-        (+ reinjected, which re-enter the silo)."""
+        """Particle accounting: in silo + below the outlet + removed + waiting for
+        reinjection = inserted; every exit event is a grain below the outlet, removed,
+        waiting or reinjected (reinjected grains are back in the silo)."""
         falling = int((self.sim.active.astype(bool) & (self.sim.positions[:, 1] < 0.0)).sum())
         return {"inserted": self.inserted, "in_silo": self.in_silo(),
                 "below_outlet": falling, "removed": self.removed,
+                "waiting_for_reinjection": len(self.waiting),
                 "reinjected": self.reinjected,
                 "exits": int(self.sim.ev_count[0])}
 
     def check_accounting(self):
         """Raise if grains were lost or invented; returns the accounting."""
         a = self.accounting()
-        if a["in_silo"] + a["below_outlet"] + a["removed"] != a["inserted"]:
+        waiting = a["waiting_for_reinjection"]
+        if a["in_silo"] + a["below_outlet"] + a["removed"] + waiting != a["inserted"]:
             raise AssertionError(f"particle accounting broken: {a}")
         sim = self.sim
         back_up = int((sim.active.astype(bool) & (sim.exited == 1)
                        & (sim.positions[:, 1] >= 0.0)).sum())
-        if a["exits"] != a["below_outlet"] + a["removed"] + a["reinjected"] + back_up:
+        if a["exits"] != a["below_outlet"] + a["removed"] + waiting + a["reinjected"] + back_up:
             raise AssertionError(f"exit events do not match the grains that left: {a}")
         return a
 

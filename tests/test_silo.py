@@ -1,0 +1,200 @@
+"""The silo: geometry, accounting, exits at full Δt precision, clogs, scene files."""
+
+import copy
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+import spheropoly as sp
+from spheropoly.analysis.discharge import avalanche_sizes, clogs, flow_rate
+from spheropoly.cli import main
+from spheropoly.errors import ConfigError
+from spheropoly.io.scene_file import load_scene, resolve_scene
+from spheropoly.scenes.silo import GrainMix, Silo, SiloGeometry
+from spheropoly.silo_job import run_silo
+
+
+def small_scene(**changes):
+    scene = {
+        "silo": {"width": 12.0, "height": 30.0, "outlet": 4.0},
+        "grains": {"count": 80, "diameter": 1.0, "dispersion": 0.15, "shape": "disk"},
+        "model": {"normal": "spring-dashpot", "tangential": "cundall-strack", "kn": 5e5,
+                  "restitution": 0.5, "mu": 0.5},
+        "run": {"duration": 4.0, "save_every": 400, "seed": 3},
+        "clogs": {"tau": 1.0, "permanent_after": 3.0},
+    }
+    for path, value in changes.items():
+        section, key = path.split(".")
+        scene[section][key] = value
+    return scene
+
+
+@pytest.fixture(scope="module")
+def flowing(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "flowing"
+    return run_silo(small_scene(**{"silo.outlet": 6.0}), out, progress=False)
+
+
+def test_outlet_corners_are_wall_end_points():
+    g = SiloGeometry(width=10, height=20, outlet=3, outlet_offset=1.0, hopper_angle=30)
+    walls, gate = g.segments()
+    lo, hi = g.outlet_corners
+    assert (lo, hi) == (pytest.approx(4.5), pytest.approx(7.5))
+    assert walls[2][1] == (lo, 0.0) and walls[3][0] == (hi, 0.0)  # bottom pieces end there
+    assert walls[2][0][1] == pytest.approx(lo * math.tan(math.radians(30)))
+    assert gate == ((lo, 0.0), (hi, 0.0))
+
+
+def test_run_directory_and_accounting(flowing):
+    s = flowing["summary"]
+    out = flowing["out"]
+    a = s["accounting"]
+    assert a["checks"] >= 5  # checked at every save
+    assert a["in_silo"] + a["below_outlet"] + a["removed"] == a["inserted"] == 80
+    assert a["exits"] == a["below_outlet"] + a["removed"]
+    assert (out / "config.toml").is_file()
+    written = json.loads((out / "summary.json").read_text())
+    assert written["exits"] == s["exits"] and written["kernel"]["contact_path"]
+    for key in ("spheropoly_version", "seed", "model", "dt", "timings", "flow_rate", "clogs"):
+        assert key in written
+    import h5py
+
+    with h5py.File(out / "trajectory.h5") as f:
+        frames = f["time"].shape[0]
+        assert f["positions"].shape == (frames, 80, 2) and frames >= 5
+        assert np.all(np.diff(f["time"][:]) > 0)
+
+
+def test_exit_events_complete_and_ordered(flowing):
+    rows = list(csv.DictReader(open(flowing["out"] / "exits.csv")))
+    times = np.array([float(r["time"]) for r in rows])
+    assert len(rows) == flowing["summary"]["exits"] > 40
+    assert np.all(np.diff(times) >= 0)
+    assert len({r["grain"] for r in rows}) == len(rows)  # every grain exits once
+    assert all(float(r["vy"]) < 0 for r in rows)
+
+
+def test_wide_outlet_flows_steadily(flowing):
+    s = flowing["summary"]
+    assert not s["permanent_clog"]
+    q = s["flow_rate"]
+    assert q["rate"] > 0 and q["error"] < 0.3 * q["rate"]
+
+
+def test_same_seed_same_exits(flowing, tmp_path):
+    again = run_silo(small_scene(**{"silo.outlet": 6.0}), tmp_path / "again", progress=False)
+    assert np.array_equal(again["times"], flowing["times"])
+
+
+def test_closed_outlet_gives_no_exits():
+    silo = Silo(SiloGeometry(12, 30, 4), GrainMix([(sp.shapes.disk(0.5), 1.0)], 40),
+                Silo.default_model(), seed=1)
+    silo.fill()
+    silo.sim.set_exit_line(0.0)  # watching the outlet, gate left closed
+    silo.sim.run(until=silo.sim.time + 1.0)
+    assert silo.sim.ev_count[0] == 0
+    assert silo.accounting()["in_silo"] == 40
+
+
+def test_narrow_outlet_clogs_disks_permanently(tmp_path):
+    r = run_silo(small_scene(**{"silo.outlet": 1.6, "grains.dispersion": 0.0}), tmp_path / "n",
+                 progress=False)
+    s = r["summary"]
+    assert s["permanent_clog"] and s["ended_by"].startswith("permanent clog")
+    assert s["exits"] < 20
+
+
+def test_reinjection_keeps_the_number_of_grains(tmp_path):
+    r = run_silo(small_scene(**{"silo.outlet": 6.0, "run.reinject": True, "run.duration": 3.0}),
+                 tmp_path / "re", progress=False)
+    a = r["summary"]["accounting"]
+    assert a["reinjected"] > 10 and a["removed"] == 0
+    assert a["in_silo"] + a["below_outlet"] + a["waiting_for_reinjection"] == 80
+    assert a["waiting_for_reinjection"] < 10
+
+
+def test_exit_time_at_full_dt_precision():
+    # one disk released at rest above the open outlet: it crosses y = 0 at t = √(2h/g)
+    model = sp.ContactModel(normal="spring", kn=1e3)
+    sim = sp.Simulation(model=model, gravity=(0.0, -9.81), dt=2e-3,
+                        domain=((-5, -20), (5, 10)))
+    h = 3.0
+    sim.add_grain(sp.shapes.disk(0.5), (0.0, h))
+    sim.set_exit_line(0.0)
+    sim.run(until=1.0)
+    t_exit = sim.exit_events()["time"][0]
+    assert t_exit == pytest.approx(math.sqrt(2 * h / 9.81), abs=0.02 * sim.dt)
+
+
+def test_flow_rate_and_clog_analysis_on_known_data():
+    rng = np.random.default_rng(0)
+    times = np.cumsum(rng.exponential(1 / 50.0, 5000))  # Poisson exits at 50 per time
+    q = flow_rate(times)
+    assert abs(q.rate - 50.0) < 3 * q.error and q.error < 2.0
+    gaps = np.concatenate([np.arange(10) * 0.1, 3.0 + np.arange(5) * 0.1, [20.0]])
+    found = clogs(gaps, tau=1.0, end_time=21.0, permanent_after=5.0)
+    assert [c["permanent"] for c in found] == [False, True]
+    assert avalanche_sizes(gaps, 1.0).tolist() == [10, 5, 1]
+
+
+# ---- scene files: bad input -------------------------------------------------------------
+
+def write(tmp_path, text, name="scene.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[silo]\nwidht = 10\n", r"\[silo.widht\]: unknown key; allowed: width"),
+    ("[silo]\nwidth = 'wide'\n", r"\[silo.width\]: expected number, got 'wide'"),
+    ("[silo]\nwidth = -3\n", r"\[silo.width\]: must be > 0, got -3"),
+    ("[silo]\nwidth = 5\noutlet = 6\n", r"\[silo.outlet\]: 6 is not narrower than the silo"),
+    ("[furnace]\nx = 1\n", r"unknown section \[furnace\]"),
+    ("[grains]\nshape = 'no_such_grain.svg'\n", r"shape file 'no_such_grain.svg' not found"),
+    ("[run]\ndt = 'fast'\n", r"\[run.dt\]: must be 'auto' or a number"),
+    ("[silo]\nwidth = 10\n[silo", r"not valid TOML"),
+])
+def test_scene_file_errors(tmp_path, text, message):
+    with pytest.raises(ConfigError, match=message):
+        load_scene(write(tmp_path, text))
+
+
+def test_grains_too_large_for_the_outlet(tmp_path):
+    scene = load_scene(write(tmp_path, "[silo]\noutlet = 1.0\n[grains]\ndiameter = 1.2\n"))
+    from spheropoly.silo_job import build_silo
+
+    with pytest.raises(ConfigError, match=r"\[diameter\]: grains up to 1.2 .* never pass an "
+                       r"outlet of 1"):
+        build_silo(resolve_scene(scene))
+
+
+def test_cli_run_bad_scene_exit_2_and_writes_nothing(tmp_path, capsys):
+    p = write(tmp_path, "[silo]\nwidth = -1\n")
+    out = tmp_path / "out"
+    assert main(["run", str(p), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "silo.width" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
+def test_cli_refuses_to_overwrite_a_run(tmp_path, capsys):
+    out = tmp_path / "taken"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    p = write(tmp_path, "[grains]\ncount = 10\n")
+    assert main(["run", str(p), "--out", str(out), "--quiet"]) == 2
+    assert "not empty" in capsys.readouterr().err
+    assert [x.name for x in out.iterdir()] == ["keep.txt"]
+
+
+def test_example_scene_files_are_valid():
+    from pathlib import Path
+
+    examples = sorted(Path(__file__).parents[1].joinpath("examples").glob("*.toml"))
+    assert examples, "examples/ should hold scene files"
+    for path in examples:
+        resolve_scene(copy.deepcopy(load_scene(path)))
