@@ -1,0 +1,37 @@
+"""The example scripts run (at smoke size) and say what they promise."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).parents[1] / "examples"
+
+
+def run_example(name, *args):
+    env = dict(os.environ, SPHEROPOLY_SMOKE="1", MPLBACKEND="Agg")
+    done = subprocess.run([sys.executable, str(EXAMPLES / name), *map(str, args)],
+                          capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def test_shape_example(tmp_path):
+    out = run_example("shape_from_outline.py", tmp_path)
+    assert "cow" in out and (tmp_path / "cow.png").stat().st_size > 10_000
+
+
+def test_restitution_example():
+    out = run_example("restitution.py")
+    for line in out.strip().splitlines():
+        asked = float(line.split("asked e = ")[1].split(",")[0])
+        measured = float(line.split("measured ")[1].split(",")[0])
+        assert measured == pytest.approx(asked, rel=3e-3)
+
+
+def test_silo_example(tmp_path):
+    out = run_example("silo_comparison.py", tmp_path)
+    assert "disk:" in out and "pill:" in out
+    assert (tmp_path / "pill" / "exits.csv").is_file()
