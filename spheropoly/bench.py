@@ -2,7 +2,10 @@
 
 The scene of issue 3: N polydisperse grains (area-equivalent diameters uniform in 0.9–1.1)
 on a loose square lattice above the floor of a box ~38 diameters wide, linear spring–dashpot
-(e = 0.5) with Cundall–Strack friction (μ = 0.5), velocity Verlet at Δt = auto.
+(k_n = 1e6, e = 0.5) with Cundall–Strack friction (μ = 0.5), velocity Verlet at Δt = auto.
+Hexagons are rounded by 5.5 % of their size, cows by 5 % (the library cow with a larger
+radius: a 2000-grain lattice falls from ~160 diameters, and the impacts must stay inside the
+sweep radius).
 
 Reported per shape: particle-steps per second of the kernel loop only (compilation is done by a
 warm-up run first and never counted), contacts per grain at the end, and the error figure:
@@ -32,7 +35,8 @@ def _shape_family(kind):
         base = regular_polygon(6, 1.0, 0.1)
         return lambda d: base.scaled(d / base.equivalent_diameter)
     if kind == "cow":
-        base = load("cow")
+        base = load("cow", radius=0.05)  # 5 % of the size: impacts from the lattice fall stay
+        # well inside the sweep radius at k_n = 1e6
         return lambda d: base.scaled(d / base.equivalent_diameter)
     raise ValueError(f"unknown benchmark shape {kind!r}; use one of {SHAPES}")
 
@@ -45,7 +49,7 @@ def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7, skin=None):
     diameters = np.linspace(0.9, 1.1, sizes)
     shapes = [family(d) for d in diameters]
     pick = rng.integers(0, sizes, n)
-    model = ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=2e5,
+    model = ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=1e6,
                          restitution=0.5, mu=0.5)
     spacing = 2.2 * max(s.bounding_radius for s in shapes)  # loose: no two grains touch
     per_row = int((width - spacing) // spacing)

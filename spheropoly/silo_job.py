@@ -24,7 +24,7 @@ __all__ = ["build_silo", "run_silo", "DEFAULT_SILO"]
 
 #: The embedded default of ``spheropoly silo`` (one dict per TOML section).
 DEFAULT_SILO = {
-    "silo": {"width": 24.0, "height": 40.0, "outlet": 8.0},
+    "silo": {"width": 24.0, "height": 40.0, "outlet": 10.0},
     "grains": {"count": 400, "diameter": 1.0, "dispersion": 0.2, "shape": "disk"},
     "model": {"normal": "spring-dashpot", "tangential": "cundall-strack", "kn": 5e5,
               "restitution": 0.5, "mu": 0.5},

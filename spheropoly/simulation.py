@@ -164,6 +164,9 @@ class Simulation:
         n = len(self._grain_shape)
         if n == 0:
             raise ConfigError("Simulation: no grains; add some with add_grain(s)")
+        if n >= 1 << 20 or len(self._walls) >= 1 << 20:
+            raise ConfigError(f"Simulation: {n} grains / {len(self._walls)} walls; the contact "
+                              "keys hold fewer than 1048576 of each")
         self.packed = pack_shapes(self._shapes)
         shape_of = np.array(self._grain_shape, dtype=np.int64)
         dens = np.array(self._grain_density)
@@ -178,9 +181,12 @@ class Simulation:
         self.alp = np.zeros(n)
         self.inv_mass = 1.0 / self.mass
         self.inv_inertia = 1.0 / self.inertia
-        if not hasattr(self, "active") or len(self.active) != n:
-            self.active = np.ones(n, dtype=np.int8)
-            self.exited = np.zeros(n, dtype=np.int8)
+        old_n = len(getattr(self, "active", ()))
+        if old_n != n:  # new grains are active and have not exited; old ones keep their state
+            self.active = np.concatenate([getattr(self, "active", np.zeros(0, np.int8)),
+                                          np.ones(n - old_n, dtype=np.int8)])
+            self.exited = np.concatenate([getattr(self, "exited", np.zeros(0, np.int8)),
+                                          np.zeros(n - old_n, dtype=np.int8)])
         counts = self.packed.counts[shape_of]
         self.gvoff = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         self.wv = np.zeros((int(counts.sum()), 2))
@@ -200,8 +206,17 @@ class Simulation:
         self._build_domain()
         self.rotate = not (self.packed.max_vertices == 1 and self.model.tangential == "none"
                            and self.wall_model.tangential == "none")
+        # tangential springs survive adding grains: keys do not depend on N
+        kept = int(self.counts[1]) if hasattr(self, "counts") else 0
+        keys = self.f_key[:kept].copy() if kept else None
+        springs = self.f_spring[:kept].copy() if kept else None
         self._alloc_lists(n)
+        if kept and kept <= len(self.f_key):
+            self.f_key[:kept], self.f_spring[:kept], self.counts[1] = keys, springs, kept
+        ledger = getattr(self, "ledger", None)
         self.ledger = np.zeros(3)
+        if ledger is not None:
+            self.ledger[0] = ledger[0]  # dissipated so far
         self.diag = np.zeros(4, dtype=np.int64)
         self.g_flag = np.zeros(n, dtype=np.int8)
         self.g_disp = np.zeros(n)

@@ -35,7 +35,7 @@ def small_scene(**changes):
 @pytest.fixture(scope="module")
 def flowing(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs") / "flowing"
-    return run_silo(small_scene(**{"silo.outlet": 6.0}), out, progress=False)
+    return run_silo(small_scene(**{"silo.width": 16.0, "silo.outlet": 10.0}), out, progress=False)
 
 
 def test_outlet_corners_are_wall_end_points():
@@ -85,7 +85,8 @@ def test_wide_outlet_flows_steadily(flowing):
 
 
 def test_same_seed_same_exits(flowing, tmp_path):
-    again = run_silo(small_scene(**{"silo.outlet": 6.0}), tmp_path / "again", progress=False)
+    again = run_silo(small_scene(**{"silo.width": 16.0, "silo.outlet": 10.0}), tmp_path / "again",
+                     progress=False)
     assert np.array_equal(again["times"], flowing["times"])
 
 

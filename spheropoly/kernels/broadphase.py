@@ -25,6 +25,10 @@ OVERFLOW_PAIRS = 1
 OVERFLOW_FEATURES = 2
 OUT_OF_DOMAIN = 3
 
+# walls are keyed as body WALL_KEY + w: above every grain index, whatever N is, so that keys
+# stay sorted (grains, then walls) and survive grains being added
+WALL_KEY = 1 << 20
+
 
 @nb.njit(cache=True, inline="always")
 def feature_key(i, j, side, v, e):
@@ -128,8 +132,7 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
     """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
 
     Inactive grains (``active[i] == 0``: removed from a silo) and switched-off walls
-    (``wall_on[w] == 0``: an opened gate) take no part. Walls are keyed
-    as body ``n + w`` so that keys stay sorted and unique.
+    (``wall_on[w] == 0``: an opened gate) take no part.
 
     ``scratch`` is an int64 work array of length ≥ 2·max vertices + N.
     ``domain`` = (xmin, ymin, xmax, ymax, cell size) [length].
@@ -223,14 +226,14 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
                 pair_j[np_] = w
                 pair_kind[np_] = KIND_WALL
                 f_start[np_] = nf
-            nf = _add_features(i, w, n + w, KIND_WALL, 0, gvoff[i], s_cnt[si], ri, 0, 2, wall_r[w],
+            nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 0, gvoff[i], s_cnt[si], ri, 0, 2, wall_r[w],
                                0.0, 0.0, 0.0, xi, yi, bi, wv, wall_a, wall_b, skin, f_side,
                                f_v, f_e, f_key, nf, cap_f, vbuf, ebuf)
             if s_cnt[si] >= 2:  # wall end points on edges of i
                 wx = 0.5 * (wall_a[w, 0] + wall_b[w, 0])
                 wy = 0.5 * (wall_a[w, 1] + wall_b[w, 1])
                 half = 0.5 * math.hypot(wall_b[w, 0] - wall_a[w, 0], wall_b[w, 1] - wall_a[w, 1])
-                nf = _add_features(i, w, n + w, KIND_WALL, 1, 0, 2, wall_r[w], gvoff[i], s_cnt[si],
+                nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 1, 0, 2, wall_r[w], gvoff[i], s_cnt[si],
                                    ri, xi, yi, bi, wx, wy, half, wv, wall_a, wall_b, skin,
                                    f_side, f_v, f_e, f_key, nf, cap_f, vbuf, ebuf)
             np_ += 1

@@ -174,11 +174,12 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                     g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
         if not (first and compute_only):
             # ---- 2. events, rebuild decision (also when resuming an interrupted step) -----
-            worst_disp = 0.0
+            half_skin = 0.5 * skin
+            moved = 0
             crossings = 0
-            for g in range(n):
-                if g_disp[g] > worst_disp:
-                    worst_disp = g_disp[g]
+            for g in nb.prange(n):  # parallel counts (+= reductions), no serial scan
+                if g_disp[g] > half_skin:
+                    moved += 1
                 if g_cross[g] >= 0.0:
                     crossings += 1
             if crossings > 0:
@@ -195,7 +196,20 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                         ev_count[0] = k + 1
                         exited[g] = 1
                         g_cross[g] = -1.0
-            need_rebuild = worst_disp > 0.5 * skin or (first and resume)
+                # events of one step come in grain order: sort them by their sub-step time
+                for a in range(ev_count[0] - crossings + 1, ev_count[0]):
+                    b = a
+                    while b > ev_count[0] - crossings and ev_time[b - 1] > ev_time[b]:
+                        ev_time[b - 1], ev_time[b] = ev_time[b], ev_time[b - 1]
+                        ev_grain[b - 1], ev_grain[b] = ev_grain[b], ev_grain[b - 1]
+                        vx = ev_vel[b - 1, 0]
+                        vy = ev_vel[b - 1, 1]
+                        ev_vel[b - 1, 0] = ev_vel[b, 0]
+                        ev_vel[b - 1, 1] = ev_vel[b, 1]
+                        ev_vel[b, 0] = vx
+                        ev_vel[b, 1] = vy
+                        b -= 1
+            need_rebuild = moved > 0 or (first and resume)
         else:
             for g in nb.prange(n):
                 if active[g]:
@@ -279,7 +293,11 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 g_flag[g] = OVERLAP
                 g_disp[g] = worst
         # ---- 5. stop on trouble; energy ledger ------------------------------------------
-        for g in range(n):
+        flagged = 0
+        for g in nb.prange(n):
+            if g_flag[g] != 0:
+                flagged += 1
+        for g in range(n if flagged > 0 else 0):
             if g_flag[g] != 0:
                 diag[0] = g
                 diag[3] = done
@@ -299,7 +317,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 return done, code
         lost = 0.0
         elastic = 0.0
-        for p in range(n_pairs):
+        for p in nb.prange(n_pairs):  # the ledger only: its summation order may vary
             lost += pair_out[p, 4]
             elastic += pair_out[p, 5]
         if not (first and compute_only):
