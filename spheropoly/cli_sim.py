@@ -71,6 +71,15 @@ def _write_report(out, results, scene):
     return rows
 
 
+def _fresh_folder(base):
+    """``base``, or ``base-2``, ``base-3``, … : the first that does not hold anything yet."""
+    candidate, k = Path(base), 1
+    while candidate.exists() and any(candidate.iterdir()):
+        k += 1
+        candidate = Path(f"{base}-{k}")
+    return candidate
+
+
 def _cmd_silo(args):
     from .io.run_dir import RunDirectory
     from .io.scene_file import resolve_scene
@@ -89,7 +98,7 @@ def _cmd_silo(args):
     if args.seed is not None:
         scene["run"]["seed"] = args.seed
     resolve_scene(scene, source="spheropoly silo")  # every option checked before any work
-    out = Path(args.out)
+    out = Path(args.out) if args.out else _fresh_folder("silo-report")
     report = RunDirectory(out, overwrite=args.overwrite)  # refuses a non-empty folder
     results = []
     for name in shapes:
@@ -147,7 +156,8 @@ def add_commands(sub):
     silo.add_argument("--count", type=int, help="grains per silo")
     silo.add_argument("--duration", type=float, help="discharge time after opening")
     silo.add_argument("--seed", type=int, help="random seed")
-    silo.add_argument("--out", default="silo-report", help="report folder (default silo-report)")
+    silo.add_argument("--out", help="report folder (default: silo-report, or silo-report-2, … "
+                                    "if that is taken; an existing run is never overwritten)")
     silo.add_argument("--overwrite", action="store_true", help="reuse a non-empty --out")
     silo.add_argument("--quiet", action="store_true", help="no progress bars")
     silo.set_defaults(func=_cmd_silo)

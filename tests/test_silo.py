@@ -199,3 +199,19 @@ def test_example_scene_files_are_valid():
     assert examples, "examples/ should hold scene files"
     for path in examples:
         resolve_scene(copy.deepcopy(load_scene(path)))
+
+
+def test_main_job_cli_writes_the_report(tmp_path, capsys):
+    out = tmp_path / "report"
+    argv = ["silo", "--count", "40", "--width", "12", "--outlet", "6", "--duration", "1.0",
+            "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "| disk |" in printed and "| cow |" in printed and str(out) in printed
+    for name in ("table.md", "table.csv", "discharge.png", "snapshots.png", "comparison.json",
+                 "disk/summary.json", "cow/exits.csv", "cow/trajectory.h5"):
+        assert (out / name).is_file(), name
+    rows = list(csv.DictReader(open(out / "table.csv")))
+    assert [r["shape"] for r in rows] == ["disk", "cow"]
+    assert all(int(r["grains"]) == 40 for r in rows)
+    assert main(argv) == 2  # a second run into the same folder is refused: nothing overwritten
