@@ -125,16 +125,103 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
 
 
 @nb.njit(cache=True)
+def _grain_lists(i, write, pair_base, f_base, pos, active, shape_of, gvoff, wv, s_cnt, s_rad,
+                 s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
+                 cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
+                 cap_f, vbuf, ebuf, partners):
+    """Pairs (i, j > i) and walls of grain i with their features, in key order.
+
+    With ``write`` false only counts; with ``write`` true fills the lists from the given
+    offsets. Returns (pairs, features) of grain i. Both passes run the same code, so the
+    counts match the fill exactly.
+    """
+    ncx = cell_head.shape[0]
+    ncy = cell_head.shape[1]
+    si = shape_of[i]
+    xi = pos[i, 0]
+    yi = pos[i, 1]
+    ri = s_rad[si]
+    bi = s_bound[si]
+    cx = min(ncx - 1, int((xi - xmin) / cell))
+    cy = min(ncy - 1, int((yi - ymin) / cell))
+    m = 0
+    for ax in range(max(0, cx - 1), min(ncx, cx + 2)):
+        for ay in range(max(0, cy - 1), min(ncy, cy + 2)):
+            j = cell_head[ax, ay]
+            while j >= 0:
+                if j > i:
+                    sj = shape_of[j]
+                    if math.hypot(pos[j, 0] - xi, pos[j, 1] - yi) < bi + s_bound[sj] + skin:
+                        partners[m] = j
+                        m += 1
+                j = cell_next[j]
+    for a in range(1, m):  # insertion sort: m is small, and key order needs sorted j
+        key = partners[a]
+        b = a - 1
+        while b >= 0 and partners[b] > key:
+            partners[b + 1] = partners[b]
+            b -= 1
+        partners[b + 1] = key
+    cap = cap_f if write else 0
+    nf = f_base
+    np_ = 0
+    for a in range(m):
+        j = partners[a]
+        sj = shape_of[j]
+        if write:
+            pair_i[pair_base + np_] = i
+            pair_j[pair_base + np_] = j
+            pair_kind[pair_base + np_] = KIND_GRAIN
+            f_start[pair_base + np_] = nf
+        nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
+                           s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
+                           bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, nf, cap,
+                           vbuf, ebuf)
+        if s_cnt[si] >= 2:  # vertices of j on edges of i
+            nf = _add_features(i, j, j, KIND_GRAIN, 1, gvoff[j], s_cnt[sj], s_rad[sj],
+                               gvoff[i], s_cnt[si], ri, xi, yi, bi, pos[j, 0], pos[j, 1],
+                               s_bound[sj], wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key,
+                               nf, cap, vbuf, ebuf)
+        np_ += 1
+    for w in range(wall_a.shape[0]):
+        if not wall_on[w]:
+            continue
+        d = _point_segment_distance(xi, yi, wall_a[w, 0], wall_a[w, 1], wall_b[w, 0],
+                                    wall_b[w, 1])
+        if d >= bi + wall_r[w] + skin:
+            continue
+        if write:
+            pair_i[pair_base + np_] = i
+            pair_j[pair_base + np_] = w
+            pair_kind[pair_base + np_] = KIND_WALL
+            f_start[pair_base + np_] = nf
+        nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 0, gvoff[i], s_cnt[si], ri, 0, 2,
+                           wall_r[w], 0.0, 0.0, 0.0, xi, yi, bi, wv, wall_a, wall_b, skin,
+                           f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf)
+        if s_cnt[si] >= 2:  # wall end points on edges of i
+            wx = 0.5 * (wall_a[w, 0] + wall_b[w, 0])
+            wy = 0.5 * (wall_a[w, 1] + wall_b[w, 1])
+            half = 0.5 * math.hypot(wall_b[w, 0] - wall_a[w, 0], wall_b[w, 1] - wall_a[w, 1])
+            nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 1, 0, 2, wall_r[w], gvoff[i],
+                               s_cnt[si], ri, xi, yi, bi, wx, wy, half, wv, wall_a, wall_b,
+                               skin, f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf)
+        np_ += 1
+    return np_, nf - f_base
+
+
+@nb.njit(cache=True, parallel=True)
 def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r,
             wall_on, domain, skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
-            old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, scratch):
+            old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, scratch,
+            g_count):
     """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
 
-    Inactive grains (``active[i] == 0``: removed from a silo) and switched-off walls
-    (``wall_on[w] == 0``: an opened gate) take no part.
-
-    ``scratch`` is an int64 work array of length ≥ 2·max vertices + N.
+    Two parallel passes over grains — count, then fill at prefix-sum offsets — give the same
+    lists, in the same (key) order, as a serial build, for any thread count. Inactive grains
+    (``active[i] == 0``: removed from a silo) and switched-off walls (``wall_on[w] == 0``: an
+    opened gate) take no part. ``scratch`` is int64 ``[threads, 2·max vertices + N]``
+    (per-thread buffers); ``g_count`` is int64 ``[2, N + 1]`` (per-grain counts → offsets).
     ``domain`` = (xmin, ymin, xmax, ymax, cell size) [length].
     """
     n = pos.shape[0]
@@ -160,95 +247,55 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
         cell_head[cx, cy] = i
     max_pairs = pair_i.shape[0]
     cap_f = f_side.shape[0]
-    maxv = (scratch.shape[0] - n) // 2
-    vbuf = scratch[:maxv]
-    ebuf = scratch[maxv:2 * maxv]
-    partners = scratch[2 * maxv:]
-    n_walls = wall_a.shape[0]
-    np_ = 0
-    nf = 0
-    for i in range(n):
+    maxv = (scratch.shape[1] - n) // 2
+    # pass 1: counts per grain
+    for i in nb.prange(n):
+        g_count[0, i + 1] = 0
+        g_count[1, i + 1] = 0
         if not active[i]:
             continue
-        si = shape_of[i]
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        ri = s_rad[si]
-        bi = s_bound[si]
-        cx = min(ncx - 1, int((xi - xmin) / cell))
-        cy = min(ncy - 1, int((yi - ymin) / cell))
-        # partners j > i from the 3×3 block, sorted for a deterministic, key-sorted list
-        m = 0
-        for ax in range(max(0, cx - 1), min(ncx, cx + 2)):
-            for ay in range(max(0, cy - 1), min(ncy, cy + 2)):
-                j = cell_head[ax, ay]
-                while j >= 0:
-                    if j > i:
-                        sj = shape_of[j]
-                        if math.hypot(pos[j, 0] - xi, pos[j, 1] - yi) < bi + s_bound[sj] + skin:
-                            partners[m] = j
-                            m += 1
-                    j = cell_next[j]
-        for a in range(1, m):  # insertion sort (m is small)
-            key = partners[a]
-            b = a - 1
-            while b >= 0 and partners[b] > key:
-                partners[b + 1] = partners[b]
-                b -= 1
-            partners[b + 1] = key
-        for a in range(m):
-            j = partners[a]
-            sj = shape_of[j]
-            if np_ < max_pairs:
-                pair_i[np_] = i
-                pair_j[np_] = j
-                pair_kind[np_] = KIND_GRAIN
-                f_start[np_] = nf
-            nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
-                               s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
-                               bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, nf,
-                               cap_f, vbuf, ebuf)
-            if s_cnt[si] >= 2:  # vertices of j on edges of i
-                nf = _add_features(i, j, j, KIND_GRAIN, 1, gvoff[j], s_cnt[sj], s_rad[sj],
-                                   gvoff[i], s_cnt[si], ri, xi, yi, bi, pos[j, 0], pos[j, 1],
-                                   s_bound[sj], wv, wall_a, wall_b, skin, f_side, f_v, f_e,
-                                   f_key, nf, cap_f, vbuf, ebuf)
-            np_ += 1
-        for w in range(n_walls):
-            if not wall_on[w]:
-                continue
-            d = _point_segment_distance(xi, yi, wall_a[w, 0], wall_a[w, 1], wall_b[w, 0],
-                                        wall_b[w, 1])
-            if d >= bi + wall_r[w] + skin:
-                continue
-            if np_ < max_pairs:
-                pair_i[np_] = i
-                pair_j[np_] = w
-                pair_kind[np_] = KIND_WALL
-                f_start[np_] = nf
-            nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 0, gvoff[i], s_cnt[si], ri, 0, 2, wall_r[w],
-                               0.0, 0.0, 0.0, xi, yi, bi, wv, wall_a, wall_b, skin, f_side,
-                               f_v, f_e, f_key, nf, cap_f, vbuf, ebuf)
-            if s_cnt[si] >= 2:  # wall end points on edges of i
-                wx = 0.5 * (wall_a[w, 0] + wall_b[w, 0])
-                wy = 0.5 * (wall_a[w, 1] + wall_b[w, 1])
-                half = 0.5 * math.hypot(wall_b[w, 0] - wall_a[w, 0], wall_b[w, 1] - wall_a[w, 1])
-                nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 1, 0, 2, wall_r[w], gvoff[i], s_cnt[si],
-                                   ri, xi, yi, bi, wx, wy, half, wv, wall_a, wall_b, skin,
-                                   f_side, f_v, f_e, f_key, nf, cap_f, vbuf, ebuf)
-            np_ += 1
-    if np_ > max_pairs:
+        t = nb.get_thread_id()
+        np_i, nf_i = _grain_lists(
+            i, False, 0, 0, pos, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a,
+            wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, skin, pair_i,
+            pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, cap_f, scratch[t, :maxv],
+            scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:])
+        g_count[0, i + 1] = np_i
+        g_count[1, i + 1] = nf_i
+    g_count[0, 0] = 0
+    g_count[1, 0] = 0
+    for i in range(n):
+        g_count[0, i + 1] += g_count[0, i]
+        g_count[1, i + 1] += g_count[1, i]
+    np_ = g_count[0, n]
+    nf = g_count[1, n]
+    if np_ > max_pairs or 2 * np_ > g_plist.shape[0]:
         return OVERFLOW_PAIRS, np_, nf, -1
     if nf > cap_f:
         return OVERFLOW_FEATURES, np_, nf, -1
+    # pass 2: fill at the offsets
+    for i in nb.prange(n):
+        if not active[i]:
+            continue
+        t = nb.get_thread_id()
+        _grain_lists(
+            i, True, g_count[0, i], g_count[1, i], pos, active, shape_of, gvoff, wv, s_cnt,
+            s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
+            cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
+            cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:])
     f_start[np_] = nf
-    # carry tangential springs over by key (both lists sorted)
-    a = 0
-    for f in range(nf):
+    # carry tangential springs over by key (both lists sorted): binary search per feature
+    for f in nb.prange(nf):
         key = f_key[f]
-        while a < n_old and old_key[a] < key:
-            a += 1
-        f_spring[f] = old_spring[a] if (a < n_old and old_key[a] == key) else 0.0
+        lo = 0
+        hi = n_old
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if old_key[mid] < key:
+                lo = mid + 1
+            else:
+                hi = mid
+        f_spring[f] = old_spring[lo] if (lo < n_old and old_key[lo] == key) else 0.0
     # per-grain CSR of pairs (entry p ≥ 0: grain is i of pair p; −p−1: grain is j)
     for g in range(n + 1):
         g_pstart[g] = 0
@@ -258,9 +305,7 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
             g_pstart[pair_j[p] + 1] += 1
     for g in range(n):
         g_pstart[g + 1] += g_pstart[g]
-    if g_plist.shape[0] < g_pstart[n]:
-        return OVERFLOW_PAIRS, np_, nf, -1
-    fill = partners  # reuse scratch (length ≥ n) as per-grain fill counters
+    fill = g_count[0]  # reuse as per-grain fill cursors
     for g in range(n):
         fill[g] = g_pstart[g]
     for p in range(np_):
@@ -269,7 +314,7 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
         if pair_kind[p] == KIND_GRAIN:
             g_plist[fill[pair_j[p]]] = -p - 1
             fill[pair_j[p]] += 1
-    for g in range(n):
+    for g in nb.prange(n):
         pos_ref[g, 0] = pos[g, 0]
         pos_ref[g, 1] = pos[g, 1]
         ang_ref[g] = ang[g]
