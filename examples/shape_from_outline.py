@@ -21,4 +21,5 @@ for name in ["cow", "star", "L", "pill"]:
 
 # the same cow with a bigger sweep radius and a vertex budget: rounder, fewer vertices
 blunt = sp.shapes.load("cow", radius=0.05, max_vertices=25)
-print(f"blunt cow: {blunt.n_vertices} vertices, area error {100 * blunt.fidelity.area_error:+.2f} %")
+print(f"blunt cow: {blunt.n_vertices} vertices, "
+      f"area error {100 * blunt.fidelity.area_error:+.2f} %")

@@ -13,5 +13,6 @@ from .simulation import Simulation
 
 __version__ = "0.1.0"
 
-__all__ = ["shapes", "ContactModel", "Simulation", "SpheropolyError", "ShapeError", "ConfigError", "SimulationError",
+__all__ = ["shapes", "ContactModel", "Simulation", "SpheropolyError", "ShapeError", "ConfigError",
+           "SimulationError",
            "__version__"]

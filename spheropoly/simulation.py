@@ -331,7 +331,8 @@ class Simulation:
         coef = K.GEAR_COEF_DAMPED if m.velocity_dependent else K.GEAR_COEF
         return K.advance(
             steps, INTEGRATORS[self.integrator], self.dt, self.gravity, self.rotate,
-            1 if compute_only else (2 if resume else 0), self.time, self.pos, self.ang, self.vel, self.omg, self.acc,
+            1 if compute_only else (2 if resume else 0), self.time, self.pos, self.ang,
+            self.vel, self.omg, self.acc,
             self.alp, self.inv_mass, self.inv_inertia, self.active, self.shape_of, self.gvoff,
             self.wv, self.packed.vertices, self.packed.offsets, self.packed.counts,
             self.packed.radii, self.packed.bounding_radii, self.wall_a, self.wall_b,

@@ -28,7 +28,8 @@ def momenta(sim):
     m = sim.masses
     p = (m[:, None] * sim.velocities).sum(0)
     x, v = sim.positions, sim.velocities
-    lz = float((m * (x[:, 0] * v[:, 1] - x[:, 1] * v[:, 0])).sum() + (sim.inertias * sim.omegas).sum())
+    orbital = (m * (x[:, 0] * v[:, 1] - x[:, 1] * v[:, 0])).sum()
+    lz = float(orbital + (sim.inertias * sim.omegas).sum())
     return p, lz
 
 

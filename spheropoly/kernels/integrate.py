@@ -111,7 +111,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     that a list overflow interrupted after its pre-force update (rebuild, forces, post-force
     update), then go on.
     ``counts`` = [n_pairs, n_features, rebuilds]; ``ledger`` = [energy dissipated by contacts
-    so far, elastic energy now, stop value] [energy, energy, -]; ``diag`` receives (grain, other, pair, step) of a
+    so far, elastic energy now, stop value] [energy, energy, -]; ``diag`` receives
+    (grain, other, pair, step) of a
     stop and ``ledger[2]`` its value (overlap ratio or needed list size).
     """
     n = pos.shape[0]
@@ -222,7 +223,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 old_spring[f] = f_spring[f]
             code, np_, nf, culprit = rebuild(
                 pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b,
-                wall_r, wall_on, domain, skin, cell_head, cell_next, pair_i, pair_j, pair_kind, f_start,
+                wall_r, wall_on, domain, skin, cell_head, cell_next, pair_i, pair_j, pair_kind,
+                f_start,
                 f_side, f_v, f_e, f_key, f_spring, old_key, old_spring, nf_old, g_pstart,
                 g_plist, pos_ref, ang_ref, scratch, g_count)
             if code != REBUILD_OK:

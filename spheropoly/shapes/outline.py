@@ -94,7 +94,8 @@ def _read_json(path):
     try:
         pts = np.asarray(data, dtype=float)
     except (TypeError, ValueError):
-        raise OutlineFileError(f"{path} [outline]: expected a list of [x, y] number pairs") from None
+        raise OutlineFileError(f"{path} [outline]: expected a list of [x, y] number "
+                               "pairs") from None
     return _polygon_from_points(pts, path)
 
 
@@ -192,5 +193,6 @@ def read_outline(source, *, mesh_mode="silhouette", mesh_normal=(0.0, 0.0, 1.0))
         return _read_path_file(path)
     if suffix in MESH_SUFFIXES:
         return _read_mesh(path, mesh_mode, mesh_normal)
-    raise OutlineFileError(f"{path}: unknown outline format {suffix or '(no suffix)'!r}; use one of "
+    raise OutlineFileError(f"{path}: unknown outline format {suffix or '(no suffix)'!r}; "
+                           "use one of "
                            + ", ".join(OUTLINE_SUFFIXES))
