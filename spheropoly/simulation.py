@@ -14,6 +14,7 @@ import numpy as np
 
 from .errors import ConfigError, SimulationError
 from .kernels import integrate as K
+from .kernels.broadphase import build_edge_grids
 from .model import ContactModel
 from .shapes import Shape, pack_shapes
 
@@ -211,6 +212,12 @@ class Simulation:
         keys = self.f_key[:kept].copy() if kept else None
         springs = self.f_spring[:kept].copy() if kept else None
         self._alloc_lists(n)
+        # edge grids for the vertex–edge candidates, with the largest cut-off of the scene
+        r_max = float(self.packed.radii.max())
+        wall_max = float(self.wall_r.max()) if len(self.wall_r) else 0.0
+        self.edge_grid = build_edge_grids(self.packed.vertices, self.packed.offsets,
+                                          self.packed.counts,
+                                          r_max + max(r_max, wall_max) + self.skin)
         if kept and kept <= len(self.f_key):
             self.f_key[:kept], self.f_spring[:kept], self.counts[1] = keys, springs, kept
         ledger = getattr(self, "ledger", None)
@@ -341,7 +348,7 @@ class Simulation:
             self.cell_next, self.pair_i, self.pair_j, self.pair_kind, self.f_start, self.f_side,
             self.f_v, self.f_e, self.f_key, self.f_spring, self.old_key, self.old_spring,
             self.counts, self.g_pstart, self.g_plist, self.pos_ref, self.ang_ref, self.scratch,
-            self.g_count,
+            self.g_count, *self.edge_grid,
             self.pair_out, self.g_flag, self.g_disp, self.g_cross, exit_y,
             self._exit is not None, self.exited, self.ev_time, self.ev_grain, self.ev_vel,
             self.ev_count, self.ledger, self.diag)

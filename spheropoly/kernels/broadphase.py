@@ -52,10 +52,17 @@ def _point_segment_distance(px, py, ax, ay, bx, by):
 @nb.njit(cache=True)
 def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off, other_n, other_r,
                   other_x, other_y, other_reach, owner_x, owner_y, owner_reach, wv, wall_a,
-                  wall_b, skin, f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf):
-    """Append candidate (vertex of owner, edge of other) features; returns the new count."""
+                  wall_b, skin, f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf, other_s,
+                  other_cos, other_sin, grid_meta, grid_start, grid_cells, grid_edges):
+    """Append candidate (vertex of owner, edge of other) features; returns the new count.
+
+    Owner vertices are first filtered against the other body's bounding circle. For a polygon
+    other body, each remaining vertex is taken into that body's frame and looks up the edges
+    listed in its cell of the shape's edge grid (built with the largest cut-off): the cost is
+    about linear in vertices, not vertices × edges.
+    """
     cut = owner_r + other_r + skin
-    # owner vertices that can reach the other body at all
+    use_grid = other_n >= 3 and not (kind == KIND_WALL and side == 0)
     nv = 0
     for v in range(owner_n):
         if side == 1 and kind == KIND_WALL:
@@ -75,26 +82,15 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
             nv += 1
     if nv == 0:
         return nf
-    # edges of the other body (or −1 for a disk: its centre)
-    n_edges = other_n if other_n >= 3 else other_n - 1
-    if kind == KIND_WALL and side == 0:
-        n_edges = 1
     ne = 0
-    if n_edges == 0:
-        ebuf[0] = -1
-        ne = 1
-    else:
-        for e in range(n_edges):
-            if kind == KIND_WALL and side == 0:
-                ebuf[ne] = 0
-                ne += 1
-                continue
-            a = other_off + e
-            b = other_off + (e + 1) % other_n
-            d = _point_segment_distance(owner_x, owner_y, wv[a, 0], wv[a, 1], wv[b, 0], wv[b, 1])
-            if d < owner_reach + other_r + skin:
-                ebuf[ne] = e
-                ne += 1
+    if not use_grid:  # a disk (its centre, e = −1), a pill (one edge) or a wall
+        n_edges = 1 if (kind == KIND_WALL and side == 0) else other_n - 1
+        if n_edges == 0:
+            ebuf[0] = -1
+            ne = 1
+        else:
+            ebuf[0] = 0
+            ne = 1
     for a in range(nv):
         v = vbuf[a]
         if side == 1 and kind == KIND_WALL:
@@ -103,8 +99,24 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
         else:
             px = wv[owner_off + v, 0]
             py = wv[owner_off + v, 1]
-        for b in range(ne):
-            e = ebuf[b]
+        first = 0
+        last = ne
+        if use_grid:
+            # the vertex in the other body's frame, and its grid cell
+            dx = px - other_x
+            dy = py - other_y
+            bx = other_cos * dx + other_sin * dy
+            by = -other_sin * dx + other_cos * dy
+            g = int(grid_meta[other_s, 3])
+            cx = int(math.floor((bx - grid_meta[other_s, 0]) / grid_meta[other_s, 2]))
+            cy = int(math.floor((by - grid_meta[other_s, 1]) / grid_meta[other_s, 2]))
+            if cx < 0 or cy < 0 or cx >= g or cy >= g:
+                continue
+            c = grid_start[other_s] + cx * g + cy
+            first = grid_cells[c]
+            last = grid_cells[c + 1]
+        for b in range(first, last):
+            e = grid_edges[b] if use_grid else ebuf[b]
             if e < 0:
                 d = math.hypot(px - other_x, py - other_y)
             elif kind == KIND_WALL and side == 0:
@@ -124,11 +136,67 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
     return nf
 
 
+def build_edge_grids(vertices, offsets, counts, margin):
+    """Per polygon shape, a G×G grid over its core's box (grown by ``margin``) in the body
+    frame, listing for each cell the edges that may lie within ``margin`` of it.
+
+    Args:
+      vertices, offsets, counts: the packed shapes (``spheropoly.shapes.PackedShapes``).
+      margin: the largest vertex–edge cut-off r_i + r_j + skin of the scene [length].
+
+    Returns:
+      (meta ``[S, 4]`` = x0, y0, cell size, G; start ``[S]`` first cell of each shape;
+      cells ``[C + 1]`` CSR offsets; edges ``[E]`` edge indices, ascending within a cell).
+    """
+    meta = np.zeros((len(counts), 4))
+    start = np.zeros(len(counts), dtype=np.int64)
+    cells = [0]
+    edges = []
+    for s, (off, n) in enumerate(zip(offsets, counts)):
+        start[s] = len(cells) - 1
+        if n < 3:
+            meta[s] = (0.0, 0.0, 1.0, 0)
+            continue
+        v = vertices[off:off + n]
+        lo = v.min(axis=0) - margin
+        hi = v.max(axis=0) + margin
+        g = int(min(16, max(1, math.ceil(math.sqrt(n)))))
+        size = float((hi - lo).max()) / g
+        meta[s] = (lo[0], lo[1], size, g)
+        a, b = v, np.roll(v, -1, axis=0)
+        for cx in range(g):
+            for cy in range(g):
+                box_lo = lo + size * np.array([cx, cy]) - margin
+                box_hi = box_lo + size + 2 * margin
+                hit = _segments_meet_box(a, b, box_lo, box_hi)
+                edges.extend(np.flatnonzero(hit).tolist())
+                cells.append(len(edges))
+    return (meta, start, np.array(cells, dtype=np.int64),
+            np.array(edges if edges else [0], dtype=np.int64))
+
+
+def _segments_meet_box(a, b, lo, hi):
+    """Which segments a→b meet the axis-aligned box [lo, hi] (Liang–Barsky clipping)."""
+    d = b - a
+    t0 = np.zeros(len(a))
+    t1 = np.ones(len(a))
+    ok = np.ones(len(a), dtype=bool)
+    for k in range(2):
+        for p, q in ((-d[:, k], a[:, k] - lo[k]), (d[:, k], hi[k] - a[:, k])):
+            parallel = p == 0
+            ok &= ~(parallel & (q < 0))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = np.where(parallel, 0.0, q / np.where(parallel, 1.0, p))
+            t0 = np.where(~parallel & (p < 0), np.maximum(t0, r), t0)
+            t1 = np.where(~parallel & (p > 0), np.minimum(t1, r), t1)
+    return ok & (t0 <= t1)
+
+
 @nb.njit(cache=True)
-def _grain_lists(i, write, pair_base, f_base, pos, active, shape_of, gvoff, wv, s_cnt, s_rad,
-                 s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
+def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff, wv, s_cnt,
+                 s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
                  cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
-                 cap_f, vbuf, ebuf, partners):
+                 cap_f, vbuf, ebuf, partners, grid_meta, grid_start, grid_cells, grid_edges):
     """Pairs (i, j > i) and walls of grain i with their features, in key order.
 
     With ``write`` false only counts; with ``write`` true fills the lists from the given
@@ -165,9 +233,13 @@ def _grain_lists(i, write, pair_base, f_base, pos, active, shape_of, gvoff, wv, 
     cap = cap_f if write else 0
     nf = f_base
     np_ = 0
+    ci = math.cos(ang[i])
+    sn_i = math.sin(ang[i])
     for a in range(m):
         j = partners[a]
         sj = shape_of[j]
+        cj = math.cos(ang[j])
+        sn_j = math.sin(ang[j])
         if write:
             pair_i[pair_base + np_] = i
             pair_j[pair_base + np_] = j
@@ -176,12 +248,14 @@ def _grain_lists(i, write, pair_base, f_base, pos, active, shape_of, gvoff, wv, 
         nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
                            s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
                            bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, nf, cap,
-                           vbuf, ebuf)
+                           vbuf, ebuf, sj, cj, sn_j, grid_meta, grid_start, grid_cells,
+                           grid_edges)
         if s_cnt[si] >= 2:  # vertices of j on edges of i
             nf = _add_features(i, j, j, KIND_GRAIN, 1, gvoff[j], s_cnt[sj], s_rad[sj],
                                gvoff[i], s_cnt[si], ri, xi, yi, bi, pos[j, 0], pos[j, 1],
                                s_bound[sj], wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key,
-                               nf, cap, vbuf, ebuf)
+                               nf, cap, vbuf, ebuf, si, ci, sn_i, grid_meta, grid_start,
+                               grid_cells, grid_edges)
         np_ += 1
     for w in range(wall_a.shape[0]):
         if not wall_on[w]:
@@ -197,14 +271,16 @@ def _grain_lists(i, write, pair_base, f_base, pos, active, shape_of, gvoff, wv, 
             f_start[pair_base + np_] = nf
         nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 0, gvoff[i], s_cnt[si], ri, 0, 2,
                            wall_r[w], 0.0, 0.0, 0.0, xi, yi, bi, wv, wall_a, wall_b, skin,
-                           f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf)
+                           f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf, 0, 1.0, 0.0,
+                           grid_meta, grid_start, grid_cells, grid_edges)
         if s_cnt[si] >= 2:  # wall end points on edges of i
             wx = 0.5 * (wall_a[w, 0] + wall_b[w, 0])
             wy = 0.5 * (wall_a[w, 1] + wall_b[w, 1])
             half = 0.5 * math.hypot(wall_b[w, 0] - wall_a[w, 0], wall_b[w, 1] - wall_a[w, 1])
             nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 1, 0, 2, wall_r[w], gvoff[i],
                                s_cnt[si], ri, xi, yi, bi, wx, wy, half, wv, wall_a, wall_b,
-                               skin, f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf)
+                               skin, f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf, si, ci,
+                               sn_i, grid_meta, grid_start, grid_cells, grid_edges)
         np_ += 1
     return np_, nf - f_base
 
@@ -214,7 +290,7 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
             wall_on, domain, skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
             old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, scratch,
-            g_count):
+            g_count, grid_meta, grid_start, grid_cells, grid_edges):
     """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
 
     Two parallel passes over grains — count, then fill at prefix-sum offsets — give the same
@@ -256,10 +332,11 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
             continue
         t = nb.get_thread_id()
         np_i, nf_i = _grain_lists(
-            i, False, 0, 0, pos, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a,
-            wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, skin, pair_i,
-            pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, cap_f, scratch[t, :maxv],
-            scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:])
+            i, False, 0, 0, pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
+            wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, skin,
+            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, cap_f,
+            scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:], grid_meta,
+            grid_start, grid_cells, grid_edges)
         g_count[0, i + 1] = np_i
         g_count[1, i + 1] = nf_i
     g_count[0, 0] = 0
@@ -279,10 +356,11 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
             continue
         t = nb.get_thread_id()
         _grain_lists(
-            i, True, g_count[0, i], g_count[1, i], pos, active, shape_of, gvoff, wv, s_cnt,
-            s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
-            cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
-            cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:])
+            i, True, g_count[0, i], g_count[1, i], pos, ang, active, shape_of, gvoff, wv,
+            s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+            cell_head, cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e,
+            f_key, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:],
+            grid_meta, grid_start, grid_cells, grid_edges)
     f_start[np_] = nf
     # carry tangential springs over by key (both lists sorted): binary search per feature
     for f in nb.prange(nf):

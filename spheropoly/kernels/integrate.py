@@ -101,6 +101,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             domain, skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
             old_key, old_spring, counts, g_pstart, g_plist, pos_ref, ang_ref, scratch, g_count,
+            grid_meta, grid_start, grid_cells, grid_edges,
             pair_out, g_flag, g_disp, g_cross,
             exit_y, exit_enabled, exited, ev_time, ev_grain, ev_vel, ev_count,
             ledger, diag):
@@ -226,7 +227,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 wall_r, wall_on, domain, skin, cell_head, cell_next, pair_i, pair_j, pair_kind,
                 f_start,
                 f_side, f_v, f_e, f_key, f_spring, old_key, old_spring, nf_old, g_pstart,
-                g_plist, pos_ref, ang_ref, scratch, g_count)
+                g_plist, pos_ref, ang_ref, scratch, g_count, grid_meta, grid_start, grid_cells,
+                grid_edges)
             if code != REBUILD_OK:
                 diag[0] = culprit
                 diag[1] = np_
