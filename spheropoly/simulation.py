@@ -42,7 +42,9 @@ class Simulation:
       integrator: ``"verlet"`` (default), ``"gear5"`` or ``"euler"`` (semi-implicit).
       domain: ((x_min, y_min), (x_max, y_max)) [length]; a grain leaving it stops the run.
         Default: the box around grains and walls, padded by its own size.
-      skin: Verlet skin [length]; default 0.1 × the mean equivalent diameter.
+      skin: Verlet skin [length]; default 0.1 × the mean equivalent diameter for shapes of up
+        to 8 vertices, and the mean sweep radius (between 0.02 and 0.1 diameters) for shapes
+        with more (cows), whose candidate features grow with the cut-off.
       max_overlap_fraction: stop when an overlap exceeds this fraction of the smaller sweep
         radius of the pair (beyond it the cores nearly touch and contacts can be lost).
       chunk: steps per kernel call (the Python loop checks and reports between chunks).
@@ -203,7 +205,15 @@ class Simulation:
         self.dt = auto if self._dt_request == "auto" else float(self._dt_request)
         self._check_dt(m_min)
         diam = math.sqrt(4 * float(np.mean(self.packed.areas[shape_of])) / math.pi)
-        self.skin = 0.1 * diam if self._skin_request is None else float(self._skin_request)
+        if self._skin_request is not None:
+            self.skin = float(self._skin_request)
+        elif self.packed.max_vertices <= 8:
+            self.skin = 0.1 * diam  # few candidates per pair: rebuilds are what costs
+        else:
+            # many vertices: candidates grow with the vertex–edge cut-off r_i + r_j + skin, so
+            # keep the skin near the sweep radius (rebuilds are cheap with the edge grids)
+            mean_r = float(np.mean(self.packed.radii[shape_of]))
+            self.skin = max(0.02 * diam, min(0.1 * diam, mean_r))
         self._build_domain()
         self.rotate = not (self.packed.max_vertices == 1 and self.model.tangential == "none"
                            and self.wall_model.tangential == "none")
