@@ -93,7 +93,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
         bar.close()
     fill_seconds = time.perf_counter() - wall_start
     packing = silo.packing_fraction()
-    unique = sim._shapes
+    unique = sim.unique_shapes
     out.open_trajectory(unique, sim.shape_of, silo.labels)
     silo.open()
     out.set_attr("t_open", silo.t_open)
@@ -112,7 +112,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
         chunk = min(save_every, total_steps - steps)
         sim.run(steps=chunk)
         steps += chunk
-        silo._recycle()
+        silo.recycle()
         ev = silo.exits()
         n_ev = len(ev["time"])
         if n_ev > written:

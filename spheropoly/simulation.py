@@ -501,6 +501,11 @@ class Simulation:
         return len(self._grain_shape)
 
     @property
+    def unique_shapes(self):
+        """The distinct shapes, in the order ``shape_of`` indexes them."""
+        return list(self._shapes)
+
+    @property
     def shapes(self):
         """The grains' shapes, one per grain."""
         return [self._shapes[k] for k in self._grain_shape]

@@ -286,7 +286,7 @@ class Silo:
         area = sum(self.shapes[k].area for k in np.flatnonzero(inside))
         return area / ((y1 - y0) * self.geometry.width)
 
-    def _recycle(self):
+    def recycle(self):
         """Remove (or reinject) grains that fell below the outlet; returns how many left.
 
         Reinjected grains go to random free spots in a band at the top of the silo, at rest;
