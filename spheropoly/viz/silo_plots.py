@@ -19,7 +19,7 @@ def _outline(shape, cache):
     return cache[key]
 
 
-def draw_silo(ax, snapshot, title=None, color="#4c72b0"):
+def draw_silo(ax, snapshot, title=None, color="#4c72b0", top=None):
     """Draw the walls and every active grain (true swept outline, rotated and placed)."""
     g = snapshot["geometry"]
     walls, _ = g.segments()
@@ -35,8 +35,8 @@ def draw_silo(ax, snapshot, title=None, color="#4c72b0"):
     ax.add_collection(PolyCollection(polys, facecolors=color, edgecolors="#1a1a1a",
                                      linewidths=0.3, alpha=0.9))
     ax.set_xlim(-1, g.width + 1)
-    top = max(float(np.max(snapshot["positions"][snapshot["active"] > 0, 1], initial=0)) + 2,
-              0.5 * g.height)
+    if top is None:
+        top = _pile_top(snapshot)
     ax.set_ylim(-6, top)
     ax.set_aspect("equal")
     ax.set_xlabel("x [grain diameters]")
@@ -45,14 +45,22 @@ def draw_silo(ax, snapshot, title=None, color="#4c72b0"):
         ax.set_title(title, fontsize=10)
 
 
+def _pile_top(snapshot):
+    y = snapshot["positions"][snapshot["active"] > 0, 1]
+    return max(float(np.max(y, initial=0.0)) + 2.0, 0.5 * snapshot["geometry"].height)
+
+
 def save_snapshots(results, path):
-    """Side-by-side snapshots of several silos (one result dict each, see silo_job)."""
+    """Side-by-side snapshots of several silos (one result dict each, see silo_job), on the
+    same scale."""
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 6.5), squeeze=False)
+    top = max(_pile_top(r["snapshot"]) for r in results)
     for k, (ax, r) in enumerate(zip(axes[0], results)):
         snap = r["snapshot"]
         s = r["summary"]
-        draw_silo(ax, snap, title=f"{s['label']}: t = {snap['time']:.2f} after opening\n"
-                  f"{s['exits']} exits, {s['ended_by']}", color=COLORS[k % len(COLORS)])
+        draw_silo(ax, snap, title=f"{s['label']}, t = {snap['time']:.2f} after opening\n"
+                  f"(whole run: {s['exits']} exits, {s['ended_by']})",
+                  color=COLORS[k % len(COLORS)], top=top)
     fig.tight_layout()
     fig.savefig(path, dpi=150)
     plt.close(fig)
