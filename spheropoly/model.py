@@ -11,7 +11,8 @@ import numpy as np
 from .errors import ConfigError
 from .kernels import laws
 
-__all__ = ["ContactModel", "NORMAL_LAWS", "TANGENTIAL_LAWS"]
+__all__ = ["ContactModel", "NORMAL_LAWS", "TANGENTIAL_LAWS", "repulsive_collision",
+           "textbook_restitution", "damping_ratio_for_restitution"]
 
 NORMAL_LAWS = {"spring-dashpot": laws.NORMAL_SPRING_DASHPOT, "spring": laws.NORMAL_SPRING}
 TANGENTIAL_LAWS = {
@@ -66,12 +67,12 @@ class ContactModel:
                 raise ConfigError("ContactModel [restitution]: give exactly one of restitution=e "
                                   "or gamma_n=γ for the spring-dashpot law")
             if restitution is not None:
-                e_min = laws.repulsive_collision(1 / math.sqrt(2) - 1e-9)[0]
+                e_min = repulsive_collision(1 / math.sqrt(2) - 1e-9)[0]
                 if not (np.isfinite(restitution) and e_min < restitution <= 1.0):
                     raise ConfigError(f"ContactModel [restitution]: must lie in ({e_min:.3f}, 1] "
                                       f"for the linear dashpot, got {restitution!r}")
                 self.restitution = float(restitution)
-                self.zeta = laws.damping_ratio_for_restitution(self.restitution)
+                self.zeta = damping_ratio_for_restitution(self.restitution)
             else:
                 self.gamma_n = _positive("gamma_n", gamma_n, allow_zero=True)
         elif restitution is not None or gamma_n is not None:
@@ -123,7 +124,7 @@ class ContactModel:
         """Duration of a binary collision [time] (exact for the repulsive-only law)."""
         w0 = math.sqrt(self.kn / reduced_mass)
         zeta = self.damping(reduced_mass) / (2.0 * math.sqrt(reduced_mass * self.kn))
-        return laws.repulsive_collision(zeta)[1] / w0
+        return repulsive_collision(zeta)[1] / w0
 
     def as_dict(self):
         return {"normal": self.normal, "tangential": self.tangential, "kn": self.kn,
@@ -133,3 +134,43 @@ class ContactModel:
     def __repr__(self):
         items = ", ".join(f"{k}={v!r}" for k, v in self.as_dict().items() if v is not None)
         return f"ContactModel({items})"
+
+
+def repulsive_collision(zeta):
+    """Exact restitution e and duration ratio t_c·ω₀ of the repulsive-only linear dashpot.
+
+    For m*δ̈ = −k_nδ − γδ̇ with ζ = γ/(2√(m*k_n)) < 1/√2, ω₀ = √(k_n/m*), ω = ω₀√(1−ζ²),
+    β = ζω₀: the force k_nδ + γδ̇ reaches zero (and the grains part) when
+    tan(ωt) = −2βω/(ω² − β²), i.e. t_c = (π − atan2(2βω, ω² − β²))/ω, and then
+    e = −δ̇(t_c)/v₀ = −e^{−βt_c}(cos ωt_c − (β/ω) sin ωt_c)
+    (Schwager & Pöschel, Granular Matter 9 (2007) 465). The textbook e = exp(−πζ/√(1−ζ²))
+    with t_c = π/ω assumes the force may pull at the end of the contact; it is recovered as
+    ζ → 0.
+
+    Returns:
+      (e, t_c·ω₀) as floats.
+    """
+    zeta = float(zeta)
+    if zeta <= 0.0:
+        return 1.0, math.pi
+    if zeta >= 1.0 / math.sqrt(2.0):
+        raise ValueError("damping ratio ζ ≥ 1/√2: the linear dashpot has no rebound; lower it")
+    w = math.sqrt(1.0 - zeta * zeta)  # ω/ω₀
+    tc = (math.pi - math.atan2(2.0 * zeta * w, w * w - zeta * zeta)) / w
+    e = -math.exp(-zeta * tc) * (math.cos(w * tc) - zeta / w * math.sin(w * tc))
+    return e, tc
+
+
+def textbook_restitution(zeta):
+    """e = exp(−πζ/√(1−ζ²)) = exp(−πη/√(4m*k − η²)), for a force allowed to pull."""
+    return math.exp(-math.pi * zeta / math.sqrt(1.0 - zeta * zeta))
+
+
+def damping_ratio_for_restitution(e):
+    """ζ such that the repulsive-only linear dashpot gives restitution ``e`` (0 < e ≤ 1)."""
+    from scipy.optimize import brentq
+
+    if e >= 1.0:
+        return 0.0
+    return brentq(lambda z: repulsive_collision(z)[0] - e, 0.0, 1.0 / math.sqrt(2.0) - 1e-12,
+                  xtol=1e-15, rtol=1e-15)

@@ -2,7 +2,7 @@
 
 The law never pulls (F_n = max(0, k_nδ + γδ̇)), so the grains part when the force reaches zero,
 before δ = 0. Its exact restitution and duration (Schwager & Pöschel 2007) are in
-``spheropoly.kernels.laws.repulsive_collision``; the textbook e = exp(−πη/√(4m*k − η²)) with
+``spheropoly.model.repulsive_collision``; the textbook e = exp(−πη/√(4m*k − η²)) with
 t_c = π/ω is the ζ → 0 limit of it (tested below).
 """
 
@@ -13,7 +13,7 @@ import pytest
 from collide import along_x, head_on, measure_collision
 
 import spheropoly as sp
-from spheropoly.kernels import laws
+from spheropoly import model as theory
 
 DISK = sp.shapes.disk(0.5)
 
@@ -47,17 +47,17 @@ def test_gamma_given_directly_matches_theory():
     m = model(gamma_n=gamma)
     sim, reduced = head_on(DISK, DISK, m, dt_per_contact=50)
     e_measured, duration = measure_collision(sim, lambda s: along_x(s, 0, 1), reduced, m)
-    e_theory, tc_omega = laws.repulsive_collision(0.1)
+    e_theory, tc_omega = theory.repulsive_collision(0.1)
     assert e_measured == pytest.approx(e_theory, rel=1e-3)
     assert duration == pytest.approx(tc_omega / math.sqrt(1e5 / reduced), rel=1e-2)
 
 
 def test_textbook_formula_is_the_weak_damping_limit():
     for zeta in (1e-2, 1e-3):
-        exact, tc = laws.repulsive_collision(zeta)
-        assert exact == pytest.approx(laws.textbook_restitution(zeta), rel=3 * zeta * zeta)
+        exact, tc = theory.repulsive_collision(zeta)
+        assert exact == pytest.approx(theory.textbook_restitution(zeta), rel=3 * zeta * zeta)
         assert tc == pytest.approx(math.pi / math.sqrt(1 - zeta * zeta), rel=1.5 * zeta)
-    assert laws.repulsive_collision(laws.damping_ratio_for_restitution(0.8))[0] == \
+    assert theory.repulsive_collision(theory.damping_ratio_for_restitution(0.8))[0] == \
         pytest.approx(0.8, rel=1e-12)
 
 

@@ -9,7 +9,7 @@ compared in a hot loop and every law is inlined by LLVM.
 Normal laws (F_n ≥ 0: a contact never pulls):
   N.1 spring–dashpot  F_n = max(0, k_n δ + γ_n δ̇), γ_n given, or γ_n = 2ζ√(m* k_n) from a
       restitution coefficient (ζ(e) from the exact repulsive-only relation, see
-      :func:`damping_ratio_for_restitution`).
+      :func:`spheropoly.model.damping_ratio_for_restitution`).
   N.2 spring          F_n = k_n δ.
 Tangential laws (F_t along T = N rotated by +90°):
   T.1 Cundall–Strack  ξ ← ξ + v_t Δt, F_t = −k_t ξ, limited to |F_t| ≤ μ F_n; at the limit the
@@ -120,49 +120,6 @@ def dissipated_energy(tangential_id, law, fn, delta, delta_rate, ft, vt, spring_
     if tangential_id == TANGENTIAL_CUNDALL_STRACK:
         e -= 0.5 * law[P_KT] * (spring_new * spring_new - spring_old * spring_old)
     return e
-
-
-# ---- linear spring–dashpot theory (Python side) ---------------------------------------
-
-
-def repulsive_collision(zeta):
-    """Exact restitution e and duration ratio t_c·ω₀ of the repulsive-only linear dashpot.
-
-    For m*δ̈ = −k_nδ − γδ̇ with ζ = γ/(2√(m*k_n)) < 1/√2, ω₀ = √(k_n/m*), ω = ω₀√(1−ζ²),
-    β = ζω₀: the force k_nδ + γδ̇ reaches zero (and the grains part) when
-    tan(ωt) = −2βω/(ω² − β²), i.e. t_c = (π − atan2(2βω, ω² − β²))/ω, and then
-    e = −δ̇(t_c)/v₀ = −e^{−βt_c}(cos ωt_c − (β/ω) sin ωt_c)
-    (Schwager & Pöschel, Granular Matter 9 (2007) 465). The textbook e = exp(−πζ/√(1−ζ²))
-    with t_c = π/ω assumes the force may pull at the end of the contact; it is recovered as
-    ζ → 0.
-
-    Returns:
-      (e, t_c·ω₀) as floats.
-    """
-    zeta = float(zeta)
-    if zeta <= 0.0:
-        return 1.0, math.pi
-    if zeta >= 1.0 / math.sqrt(2.0):
-        raise ValueError("damping ratio ζ ≥ 1/√2: the linear dashpot has no rebound; lower it")
-    w = math.sqrt(1.0 - zeta * zeta)  # ω/ω₀
-    tc = (math.pi - math.atan2(2.0 * zeta * w, w * w - zeta * zeta)) / w
-    e = -math.exp(-zeta * tc) * (math.cos(w * tc) - zeta / w * math.sin(w * tc))
-    return e, tc
-
-
-def textbook_restitution(zeta):
-    """e = exp(−πζ/√(1−ζ²)) = exp(−πη/√(4m*k − η²)), for a force allowed to pull."""
-    return math.exp(-math.pi * zeta / math.sqrt(1.0 - zeta * zeta))
-
-
-def damping_ratio_for_restitution(e):
-    """ζ such that the repulsive-only linear dashpot gives restitution ``e`` (0 < e ≤ 1)."""
-    from scipy.optimize import brentq
-
-    if e >= 1.0:
-        return 0.0
-    return brentq(lambda z: repulsive_collision(z)[0] - e, 0.0, 1.0 / math.sqrt(2.0) - 1e-12,
-                  xtol=1e-15, rtol=1e-15)
 
 
 def empty_params():
