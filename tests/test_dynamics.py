@@ -102,16 +102,15 @@ def test_elastic_gas_with_cows_conserves_energy_with_dt_squared_drift():
     assert 1.6 < slope < 3.0  # Δt²
 
 
-def test_crossing_corner_event_is_bounded():
-    # Seed 3 holds one known event (see spheropoly/kernels/contact.py, "Known limit"): two
-    # cow corners cross tip to tip and the once-only vertex–vertex rule switches from one to
-    # two contacts at a finite overlap, adding ½k_nδ² to the energy. It does not shrink with
-    # Δt; it stays below the energy of one contact at the allowed overlap depth.
-    err_coarse, sim = _energy_error(2e-4, seed=3)
-    err_fine, _ = _energy_error(1e-4, seed=3)
-    one_contact = 0.5 * 1e5 * (0.02 * sim.max_overlap_fraction) ** 2
-    assert err_coarse * sim.energy()["total"] < 2 * one_contact
-    assert err_fine > 0.5 * err_coarse  # the event, not Δt, sets this error
+def test_crossing_corners_conserve_energy():
+    # Seed 3 holds two cow corners that cross tip to tip: the once-only vertex–vertex rule
+    # alone switched between one and two contacts there at a finite overlap (a jump of
+    # ½k_nδ², 3.5 % of the energy, whatever Δt). With the shared-corner term (contact.py)
+    # the error shrinks as Δt² like everywhere else.
+    dts = np.array([2e-4, 1e-4, 5e-5])
+    errors = [_energy_error(dt, seed=3)[0] for dt in dts]
+    assert errors[0] < 3e-3 and errors[-1] < 2e-4
+    assert np.polyfit(np.log(dts), np.log(errors), 1)[0] > 1.5
 
 
 def _oscillator_error(integrator, dt, t_end=0.2):

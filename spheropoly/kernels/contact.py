@@ -12,6 +12,13 @@ contact; it is counted once, from side 0 (vertices of the pair's first body), an
 vertex lies in the other's vertex (Voronoi) region — otherwise the same touch is already counted
 as a vertex–edge contact. So a rounded corner hitting a corner acts like one disk–disk contact.
 
+Crossing corners: when corner P of one body lies inside an edge next to corner W of the
+other and W inside an edge next to P, both interior contacts count, and their shared corner
+overlap is taken out once by a central term −½k⟨r_i + r_j − |P − W|⟩² between P and W. At
+either boundary of that state the term cancels the contact that turns into the (uncounted)
+vertex–vertex one exactly — same point, overlap and normal — so the potential and the force
+stay continuous and the spring law conserves energy (tests/test_dynamics.py).
+
 Everything here is numba, on flat arrays; nothing raises.
 """
 
@@ -40,6 +47,47 @@ def _in_vertex_region(wv, off, n, v, px, py, wx, wy):
     s_in = (wx - px) * (px - wv[prv, 0]) + (wy - py) * (py - wv[prv, 1])
     s_out = (wx - px) * (wv[nxt, 0] - px) + (wy - py) * (wv[nxt, 1] - py)
     return s_in >= 0.0 and s_out <= 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _inside_an_edge_at(wv, off, n, v, px, py, wx, wy):
+    """True if W projects inside one of the (one or two) edges at vertex v (point P)."""
+    for k in range(2 if n >= 3 else 1):
+        if n == 2:
+            other = off + (1 - v)
+        elif k == 0:
+            other = off + (v + 1) % n
+        else:
+            other = off + (v - 1 + n) % n
+        ex = wv[other, 0] - px
+        ey = wv[other, 1] - py
+        ll = ex * ex + ey * ey
+        if ll > 0.0:
+            u = ((wx - px) * ex + (wy - py) * ey) / ll
+            if 0.0 < u < 1.0:
+                return True
+    return False
+
+
+@nb.njit(cache=True, inline="always")
+def _normal_pair(px, py, wx, wy, dist, delta, r_w, xo, yo, vxo, vyo, wo, xt, yt, vxt, vyt,
+                 wt, inv_m, normal_id, law, dt):
+    """Normal force (no friction) of a vertex–vertex overlap between P (owner) and W.
+
+    Returns (fx, fy) on the owner, contact point, energy dissipated this step, stored energy.
+    """
+    nx = (px - wx) / dist
+    ny = (py - wy) / dist
+    s = r_w - 0.5 * delta
+    rx = wx + nx * s
+    ry = wy + ny * s
+    vrx = (vxo - wo * (ry - yo)) - (vxt - wt * (ry - yt))
+    vry = (vyo + wo * (rx - xo)) - (vyt + wt * (rx - xt))
+    rate = -(vrx * nx + vry * ny)
+    reduced = 1.0 / inv_m if inv_m > 0.0 else 0.0
+    fn = normal_force(normal_id, law, delta, rate, reduced, dt)
+    lost = (fn - law[0] * delta) * rate * dt
+    return fn * nx, fn * ny, rx, ry, lost, 0.5 * law[0] * delta * delta
 
 
 @nb.njit(cache=True, inline="always")
@@ -86,7 +134,7 @@ def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vy
 
 @nb.njit(cache=True, inline="always")
 def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_spring,
-                pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_cnt, s_rad,
+                pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_off, s_cnt, s_rad, s_convex,
                 wall_a, wall_b, wall_r, law_gg, law_gw, normal_id, tangential_id, dt,
                 max_overlap_fraction, out):
     """Sum the contact forces of pair ``p`` into ``out[p]``.
@@ -263,6 +311,41 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
         ratio = delta / allowed if allowed > 0.0 else math.inf
         if ratio > worst:
             worst = ratio
+        if side == 0 and not endpoint and ni >= 2 and (ni == 2 or s_convex[s_off[si] + v]):
+            # Crossing corners: P (vertex v of i) inside an edge of j next to a corner W of j,
+            # and W inside an edge of i next to P. Both interior contacts count; their shared
+            # corner overlap is taken out once: a central term −½k⟨r_i + r_j − |P − W|⟩²
+            # between P and W. At either boundary of this state it cancels the contact that
+            # turns into the (uncounted) vertex–vertex one exactly, so energy and force stay
+            # continuous (see docs/contact-model.md).
+            for end in range(2):
+                if end == 0:
+                    wx = ax
+                    wy = ay
+                    w_index = e
+                else:
+                    wx = bx
+                    wy = by
+                    w_index = (e + 1) % nj
+                if kind == KIND_GRAIN and nj >= 3 and s_convex[s_off[shape_of[j]] + w_index] == 0:
+                    continue
+                dvx = px - wx
+                dvy = py - wy
+                dvv = math.sqrt(dvx * dvx + dvy * dvy)
+                delta_vv = ri + rj - dvv
+                if delta_vv <= 0.0 or dvv == 0.0:
+                    continue
+                if not _inside_an_edge_at(wv, offi, ni, v, px, py, wx, wy):
+                    continue
+                fx, fy, rx, ry, pw, en = _normal_pair(
+                    px, py, wx, wy, dvv, delta_vv, rj, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj,
+                    wj, inv_m, normal_id, law, dt)
+                fxi -= fx
+                fyi -= fy
+                ti -= (rx - xi) * fy - (ry - yi) * fx
+                tj += (rx - xj) * fy - (ry - yj) * fx
+                lost -= pw
+                energy -= en
     out[p, 0] = fxi
     out[p, 1] = fyi
     out[p, 2] = ti

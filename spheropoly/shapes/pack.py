@@ -20,6 +20,8 @@ class PackedShapes:
       vertices: float64 ``[total_vertices, 2]``, body-frame core vertices [length].
       edge_normals: float64 ``[total_vertices, 2]``, outward unit normal of the edge that
         starts at each vertex (zeros where a vertex starts no edge).
+      convex: int8 ``[total_vertices]``, 1 where the core turns left (a convex corner), 0 at
+        reflex vertices; disk and pill vertices are convex.
       offsets: int64 ``[n_shapes]``, first row of each shape in ``vertices``.
       counts: int64 ``[n_shapes]``, number of core vertices.
       edge_counts: int64 ``[n_shapes]``, number of core edges (counts, 1 for a pill, 0 disk).
@@ -31,6 +33,7 @@ class PackedShapes:
 
     vertices: np.ndarray
     edge_normals: np.ndarray
+    convex: np.ndarray
     offsets: np.ndarray
     counts: np.ndarray
     edge_counts: np.ndarray
@@ -69,10 +72,19 @@ def pack_shapes(shapes):
     for s, start in zip(shapes, offsets):
         edge_normals = s.edge_normals
         normals[start:start + len(edge_normals)] = edge_normals
+    convex = np.ones(len(vertices), dtype=np.int8)
+    for s, start in zip(shapes, offsets):
+        v = s.vertices
+        if len(v) >= 3:
+            before = v - np.roll(v, 1, axis=0)
+            after = np.roll(v, -1, axis=0) - v
+            turn = before[:, 0] * after[:, 1] - before[:, 1] * after[:, 0]
+            convex[start:start + len(v)] = turn > 0
     edge_counts = np.where(counts >= 3, counts, counts - 1)
     return PackedShapes(
         vertices=_readonly(vertices, np.float64),
         edge_normals=_readonly(normals, np.float64),
+        convex=_readonly(convex, np.int8),
         offsets=_readonly(offsets, np.int64),
         counts=_readonly(counts, np.int64),
         edge_counts=_readonly(edge_counts, np.int64),
