@@ -49,6 +49,16 @@ def _point_segment_distance(px, py, ax, ay, bx, by):
     return math.sqrt(dx * dx + dy * dy)
 
 
+@nb.njit(cache=True, inline="always")
+def _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b):
+    """World position of the owner's vertex v (a wall end point when a wall owns it)."""
+    if side == 1 and kind == KIND_WALL:
+        if v == 0:
+            return wall_a[j, 0], wall_a[j, 1]
+        return wall_b[j, 0], wall_b[j, 1]
+    return wv[owner_off + v, 0], wv[owner_off + v, 1]
+
+
 @nb.njit(cache=True)
 def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off, other_n, other_r,
                   other_x, other_y, other_reach, owner_x, owner_y, owner_reach, wv, wall_a,
@@ -65,12 +75,7 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
     use_grid = other_n >= 3 and not (kind == KIND_WALL and side == 0)
     nv = 0
     for v in range(owner_n):
-        if side == 1 and kind == KIND_WALL:
-            px = wall_a[j, 0] if v == 0 else wall_b[j, 0]
-            py = wall_a[j, 1] if v == 0 else wall_b[j, 1]
-        else:
-            px = wv[owner_off + v, 0]
-            py = wv[owner_off + v, 1]
+        px, py = _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b)
         if kind == KIND_WALL and side == 0:
             d = _point_segment_distance(px, py, wall_a[j, 0], wall_a[j, 1], wall_b[j, 0],
                                         wall_b[j, 1])
@@ -93,12 +98,7 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
             ne = 1
     for a in range(nv):
         v = vbuf[a]
-        if side == 1 and kind == KIND_WALL:
-            px = wall_a[j, 0] if v == 0 else wall_b[j, 0]
-            py = wall_a[j, 1] if v == 0 else wall_b[j, 1]
-        else:
-            px = wv[owner_off + v, 0]
-            py = wv[owner_off + v, 1]
+        px, py = _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b)
         first = 0
         last = ne
         if use_grid:
