@@ -153,7 +153,9 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
                       "permanent": True, "static_arch": True}]
         clog_list.append(permanent[0])
     until = permanent[0]["start"] if permanent else None
-    q = flow_rate(times, until=until)
+    # steady regime: while ≥ 30 % of the grains are still in a silo that is emptying
+    last_exit = None if silo.reinject else int(0.7 * silo.inserted)
+    q = flow_rate(times, until=until, last_exit=last_exit)
     aval = avalanche_sizes(times, clog_cfg["tau"])
     summary = {
         "spheropoly_version": __version__,

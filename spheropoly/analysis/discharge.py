@@ -3,8 +3,9 @@
 Exit times t_1 ≤ t_2 ≤ … [time since the gate opened] are all the data needed:
 
 * discharge curve N(t), the number of grains out by time t;
-* flow rate Q [grains/time] in the steady regime: the first and last ``trim`` fraction of the
-  exits (start-up and emptying) are left out; Q = (n − 1)/(t_last − t_first) over what
+* flow rate Q [grains/time] in the steady regime: for a silo that empties, only the exits
+  while at least 30 % of the grains remain (the flow slows when the pile gets low); of those,
+  the first and last ``trim`` fraction are left out; Q = (n − 1)/(t_last − t_first) over what
   remains, with an uncertainty from the scatter of the rates of ``blocks`` consecutive equal
   blocks (standard error of the mean), which counts the correlated bursts that a Poisson
   estimate would miss;
@@ -37,14 +38,18 @@ def discharge_curve(times):
     return t, np.arange(1, len(t) + 1)
 
 
-def flow_rate(times, trim=0.1, blocks=8, until=None):
+def flow_rate(times, trim=0.1, blocks=8, until=None, last_exit=None):
     """Steady-regime flow rate with a block-scatter uncertainty; NaN if too few exits.
 
     ``until``: only exits before this time (e.g. before a permanent clog) are used.
+    ``last_exit``: only the first ``last_exit`` exits are used — for a silo that empties, the
+    flow slows once the pile is low, so the steady window should end while it is still tall.
     """
     t = np.sort(np.asarray(times, dtype=float))
     if until is not None:
         t = t[t <= until]
+    if last_exit is not None:
+        t = t[:int(last_exit)]
     k = int(trim * len(t))
     steady = t[k:len(t) - k] if len(t) - 2 * k >= 2 else t
     if len(steady) < 2 * blocks or steady[-1] <= steady[0]:
