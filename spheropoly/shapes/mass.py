@@ -100,16 +100,6 @@ def polygon_moments(vertices):
     return a.sum(), np.array([sx.sum(), sy.sum()]), j.sum()
 
 
-def _edges(v):
-    """Edges of the core as (start, end) arrays: none for a disk, one for a pill."""
-    n = len(v)
-    if n == 1:
-        return v[:0], v[:0]
-    if n == 2:
-        return v[:1], v[1:2]
-    return v, np.roll(v, -1, axis=0)
-
-
 def _segment_params(p0, p1, centers, r, q0, q1):
     """Parameters s ∈ (0, 1) where segment p0→p1 meets circles and other segments."""
     d = p1 - p0
