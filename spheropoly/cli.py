@@ -34,6 +34,9 @@ def _atomic_write(out_path, write):
     os.close(fd)
     try:
         write(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual permissions
         os.replace(tmp, out_path)
     finally:
         if os.path.exists(tmp):
