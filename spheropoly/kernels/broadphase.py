@@ -245,6 +245,16 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
             pair_j[pair_base + np_] = j
             pair_kind[pair_base + np_] = KIND_GRAIN
             f_start[pair_base + np_] = nf
+        if s_cnt[si] == 1 and s_cnt[sj] == 1:
+            # two disks: the pair test above is the feature test, one centre–centre feature
+            if nf < cap:
+                f_side[nf] = 0
+                f_v[nf] = 0
+                f_e[nf] = -1
+                f_key[nf] = feature_key(i, j, 0, 0, -1)
+            nf += 1
+            np_ += 1
+            continue
         nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
                            s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
                            bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, nf, cap,
