@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 from .model import ContactModel
-from .shapes import disk, load, regular_polygon
+from .shapes import Shape, disk, load, regular_polygon
 from .simulation import Simulation
 
 __all__ = ["settle_scene", "run_benchmark", "SHAPES"]
@@ -29,6 +29,8 @@ SHAPES = ("disk", "hexagon", "cow")
 
 
 def _shape_family(kind):
+    if isinstance(kind, Shape):  # any shape, rescaled to each diameter
+        return lambda d: kind.scaled(d / kind.equivalent_diameter)
     if kind == "disk":
         return lambda d: disk(d / 2)
     if kind == "hexagon":
@@ -42,7 +44,10 @@ def _shape_family(kind):
 
 
 def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7, skin=None):
-    """The benchmark scene (a Simulation, not yet run). Lengths in grain diameters."""
+    """The benchmark scene (a Simulation, not yet run). Lengths in grain diameters.
+
+    ``kind``: "disk", "hexagon", "cow", or any Shape (rescaled to the diameters).
+    """
     rng = np.random.default_rng(seed)
     family = _shape_family(kind)
     # a few discrete sizes spread over 0.9–1.1 keep the shape list short
