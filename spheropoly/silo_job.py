@@ -41,8 +41,6 @@ def _model(section, fallback=None):
     if merged.get("normal") == "spring":
         merged.pop("restitution", None)
         merged.pop("gamma_n", None)
-    if merged.get("tangential") in ("none", "viscous") and "kt" not in merged:
-        merged.pop("kt", None)
     return ContactModel(**merged), merged
 
 

@@ -75,11 +75,16 @@ def test_regular_polygon_swept_closed_form(n):
 
 def test_small_radius_tends_to_bare_polygon():
     bare = sh.from_vertices(L_SHAPE, 0.0)
+    # dJ/dr at r = 0 is ∮|x − c|² ds over the core boundary (the r-thick strip; the centroid
+    # shift only enters at O(r²)); per edge a→b: |b − a|(|a|² + a·b + |b|²)/3
+    a, b = bare.vertices, np.roll(bare.vertices, -1, axis=0)
+    slope = (np.hypot(*(b - a).T) * ((a * a).sum(1) + (a * b).sum(1) + (b * b).sum(1)) / 3).sum()
     for r in (1e-3, 1e-5, 1e-7):
         s = sh.from_vertices(L_SHAPE, r)
         # first-order Steiner term P·r is exact to O(r²)
         assert abs(s.area - bare.area - 12 * r) < 5 * r * r
-        assert abs(s.second_moment - bare.second_moment) < 200 * r
+        # and J converges to first order with the right slope: relative error ~ r
+        assert abs((s.second_moment - bare.second_moment) / r - slope) < 2 * r * slope
     assert sh.from_vertices(L_SHAPE, 1e-9).second_moment == pytest.approx(bare.second_moment,
                                                                           rel=1e-7)
 
