@@ -23,6 +23,19 @@ __all__ = ["Simulation"]
 INTEGRATORS = {"verlet": K.VERLET, "gear5": K.GEAR5, "euler": K.EULER}
 
 
+def _edge_inverse_squared_lengths(packed):
+    """1/|E_k|² of core edge k (vertex k → k+1 of its shape) [1/length²]; 0 where there is
+    no edge (a disk) or it has zero length. Rigid bodies: computed once, not per contact."""
+    out = np.zeros(len(packed.vertices))
+    for off, n in zip(packed.offsets, packed.counts):
+        if n < 2:
+            continue
+        v = packed.vertices[off:off + n]
+        ll = np.sum((np.roll(v, -1, axis=0) - v) ** 2, axis=1)
+        out[off:off + n] = np.divide(1.0, ll, out=np.zeros(n), where=ll > 0)
+    return out
+
+
 def _vec2(name, value):
     v = np.asarray(value, dtype=float).reshape(-1)
     if v.shape != (2,) or not np.isfinite(v).all():
@@ -193,6 +206,7 @@ class Simulation:
         counts = self.packed.counts[shape_of]
         self.gvoff = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
         self.wv = np.zeros((int(counts.sum()), 2))
+        self.edge_inv_len2 = _edge_inverse_squared_lengths(self.packed)
         w = self._walls
         self.wall_a = np.array([x[0] for x in w]).reshape(-1, 2)
         self.wall_b = np.array([x[1] for x in w]).reshape(-1, 2)
@@ -312,16 +326,17 @@ class Simulation:
         per_pair = 2 if self.packed.max_vertices == 1 else 4 * max(2, self.packed.max_vertices)
         features = features or pairs * min(per_pair, 64)
         self.cell_next = np.zeros(n, dtype=np.int64)
-        self.pair_i = np.zeros(pairs, dtype=np.int64)
-        self.pair_j = np.zeros(pairs, dtype=np.int64)
-        self.pair_kind = np.zeros(pairs, dtype=np.int64)
+        # narrow types where the range allows: the force loop streams these every step
+        self.pair_i = np.zeros(pairs, dtype=np.int32)
+        self.pair_j = np.zeros(pairs, dtype=np.int32)
+        self.pair_kind = np.zeros(pairs, dtype=np.int8)
         self.f_start = np.zeros(pairs + 1, dtype=np.int64)
         self.pair_out = np.zeros((pairs, 8))
         self.g_pstart = np.zeros(n + 1, dtype=np.int64)
         self.g_plist = np.zeros(2 * pairs, dtype=np.int64)
-        self.f_side = np.zeros(features, dtype=np.int64)
-        self.f_v = np.zeros(features, dtype=np.int64)
-        self.f_e = np.zeros(features, dtype=np.int64)
+        self.f_side = np.zeros(features, dtype=np.int8)
+        self.f_v = np.zeros(features, dtype=np.int16)  # vertices per shape < 2¹⁰ (the keys)
+        self.f_e = np.zeros(features, dtype=np.int16)
         self.f_key = np.zeros(features, dtype=np.int64)
         self.f_spring = np.zeros(features)
         self.old_key = np.zeros(features, dtype=np.int64)
@@ -352,7 +367,8 @@ class Simulation:
             self.vel, self.omg, self.acc,
             self.alp, self.inv_mass, self.inv_inertia, self.active, self.shape_of, self.gvoff,
             self.wv, self.packed.vertices, self.packed.offsets, self.packed.counts,
-            self.packed.radii, self.packed.bounding_radii, self.packed.convex, self.wall_a,
+            self.packed.radii, self.packed.bounding_radii, self.packed.convex,
+            self.edge_inv_len2, self.wall_a,
             self.wall_b, self.wall_r, self.wall_on, m.params(), w.params(), m.normal_id,
             m.tangential_id,
             self.max_overlap_fraction, self.gear, coef, self.domain, self.skin, self.cell_head,

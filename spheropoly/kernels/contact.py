@@ -135,14 +135,18 @@ def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vy
 @nb.njit(cache=True, inline="always")
 def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_spring,
                 pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_off, s_cnt, s_rad, s_convex,
-                wall_a, wall_b, wall_r, law_gg, law_gw, normal_id, tangential_id, dt,
+                e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, dt,
                 max_overlap_fraction, out):
     """Sum the contact forces of pair ``p`` into ``out[p]``.
 
     ``out[p]`` = (F_x on i, F_y on i, torque on i, torque on j, energy dissipated this step,
     stored energy, worst δ / allowed δ, number of active contacts) [force, force,
     force·length, force·length, energy, energy, -, -]. Body j receives −F.
+    ``e_inv2``: 1/|E|² of each packed core edge [1/length²] (saves a division per feature).
+    ``walls`` = (wall_a, wall_b, wall_r): a tuple, because CPython passes a call of more than
+    30 arguments as ``*args``, which numba cannot inline.
     """
+    wall_a, wall_b, wall_r = walls
     i = pair_i[p]
     j = pair_j[p]
     kind = pair_kind[p]
@@ -165,6 +169,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
         nj = s_cnt[sj]
         rj = s_rad[sj]
         offj = gvoff[j]
+        eoffj = s_off[sj]
         inv_m = inv_mass[i] + inv_mass[j]
         law = law_gg
     else:
@@ -176,6 +181,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
         nj = 2
         rj = wall_r[j]
         offj = 0
+        eoffj = 0
         inv_m = inv_mass[i]
         law = law_gw
     small = min(ri, rj) if rj > 0.0 else ri
@@ -236,17 +242,21 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
                 ay = wall_a[j, 1]
                 bx = wall_b[j, 0]
                 by = wall_b[j, 1]
+                ex = bx - ax
+                ey = by - ay
+                inv_ll = 1.0 / (ex * ex + ey * ey)
             else:
                 off_other = offj if side == 0 else offi
                 ia = off_other + e
-                ib = off_other + (e + 1) % n_other
+                ib = ia + 1 if e + 1 < n_other else off_other  # no integer modulo here
                 ax = wv[ia, 0]
                 ay = wv[ia, 1]
                 bx = wv[ib, 0]
                 by = wv[ib, 1]
-            ex = bx - ax
-            ey = by - ay
-            t = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
+                ex = bx - ax
+                ey = by - ay
+                inv_ll = e_inv2[(eoffj if side == 0 else s_off[si]) + e]
+            t = ((px - ax) * ex + (py - ay) * ey) * inv_ll
             endpoint = t <= 0.0 or t >= 1.0
             if t <= 0.0:
                 end_x = ax

@@ -95,7 +95,7 @@ def _sum_pairs(g, g_pstart, g_plist, pair_out):
 @nb.njit(cache=True, parallel=True)
 def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             pos, ang, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff, wv,
-            sv, s_off, s_cnt, s_rad, s_bound, s_convex, wall_a, wall_b, wall_r, wall_on,
+            sv, s_off, s_cnt, s_rad, s_bound, s_convex, e_inv2, wall_a, wall_b, wall_r, wall_on,
             law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction,
             gear, gear_coef,
             domain, skin, cell_head, cell_next,
@@ -127,10 +127,14 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     done = 0
     while (first and compute_only) or done < steps:
         # ---- 1. pre-force update -------------------------------------------------------
+        # the rebuild decision and the exit count are reductions of this same loop: every
+        # parallel region costs a thread wake-up (~2.5 µs), a sizeable share of a disk step
+        half_skin = 0.5 * skin
+        moved = 0
+        crossings = 0
         if not (first and (compute_only or resume)):
             for g in nb.prange(n):
                 g_cross[g] = -1.0
-                g_flag[g] = 0
                 if not active[g]:
                     g_disp[g] = 0.0
                     continue
@@ -172,18 +176,17 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 s = shape_of[g]
                 g_disp[g] = (math.hypot(pos[g, 0] - pos_ref[g, 0], pos[g, 1] - pos_ref[g, 1])
                              + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
-                if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
-                    g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
-        if not (first and compute_only):
-            # ---- 2. events, rebuild decision (also when resuming an interrupted step) -----
-            half_skin = 0.5 * skin
-            moved = 0
-            crossings = 0
-            for g in nb.prange(n):  # parallel counts (+= reductions), no serial scan
                 if g_disp[g] > half_skin:
                     moved += 1
+                if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
+                    g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
+                    crossings += 1
+        elif first and resume:  # an event overflow interrupted the step: its crossings wait
+            for g in nb.prange(n):
                 if g_cross[g] >= 0.0:
                     crossings += 1
+        if not (first and compute_only):
+            # ---- 2. events, rebuild decision (also when resuming an interrupted step) -----
             if crossings > 0:
                 if ev_count[0] + crossings > ev_time.shape[0]:
                     diag[3] = done
@@ -242,13 +245,19 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             counts[2] += 1
         # ---- 3. contact forces ----------------------------------------------------------
         n_pairs = counts[0]
+        lost = 0.0
+        elastic = 0.0
         for p in nb.prange(n_pairs):
             pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_spring,
                         pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
-                        s_convex, wall_a, wall_b, wall_r, law_gg, law_gw, normal_id,
+                        s_convex, e_inv2, (wall_a, wall_b, wall_r), law_gg, law_gw, normal_id,
                         tangential_id, dt, max_overlap_fraction, pair_out)
+            lost += pair_out[p, 4]  # the ledger only: its summation order may vary
+            elastic += pair_out[p, 5]
         # ---- 4. accelerations and post-force update -------------------------------------
+        flagged = 0
         for g in nb.prange(n):
+            g_flag[g] = 0
             if not active[g]:
                 continue
             fx, fy, tq, worst = _sum_pairs(g, g_pstart, g_plist, pair_out)
@@ -293,14 +302,12 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                   and math.isfinite(ay))
             if not ok:
                 g_flag[g] = NONFINITE
+                flagged += 1
             elif worst > 1.0:
                 g_flag[g] = OVERLAP
                 g_disp[g] = worst
-        # ---- 5. stop on trouble; energy ledger ------------------------------------------
-        flagged = 0
-        for g in nb.prange(n):
-            if g_flag[g] != 0:
                 flagged += 1
+        # ---- 5. stop on trouble; energy ledger ------------------------------------------
         for g in range(n if flagged > 0 else 0):
             if g_flag[g] != 0:
                 diag[0] = g
@@ -319,11 +326,6 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                             diag[1] = other
                             diag[2] = pair_kind[p]
                 return done, code
-        lost = 0.0
-        elastic = 0.0
-        for p in nb.prange(n_pairs):  # the ledger only: its summation order may vary
-            lost += pair_out[p, 4]
-            elastic += pair_out[p, 5]
         if not (first and compute_only):
             ledger[0] += lost
         ledger[1] = elastic
