@@ -346,7 +346,12 @@ class Simulation:
         self.ang_ref = np.zeros(n)
         threads = numba.config.NUMBA_NUM_THREADS  # get_thread_id() < this, whatever is set
         self.scratch = np.zeros((threads, 2 * self.packed.max_vertices + n + 8), dtype=np.int64)
-        self.g_count = np.zeros((2, n + 1), dtype=np.int64)
+        self.g_count = np.zeros((7, n + 1), dtype=np.int64)
+        # the rebuild's per-grain slots (same capacity as the lists; see kernels.broadphase)
+        self.staging = (np.zeros(pairs, dtype=np.int32), np.zeros(pairs, dtype=np.int32),
+                        np.zeros(pairs, dtype=np.int8), np.zeros(pairs, dtype=np.int64),
+                        np.zeros(features, dtype=np.int8), np.zeros(features, dtype=np.int16),
+                        np.zeros(features, dtype=np.int16), np.zeros(features, dtype=np.int64))
 
     def _alloc_events(self, cap):
         old = getattr(self, "ev_count", np.zeros(1, dtype=np.int64))[0]
@@ -375,7 +380,7 @@ class Simulation:
             self.cell_next, self.pair_i, self.pair_j, self.pair_kind, self.f_start, self.f_side,
             self.f_v, self.f_e, self.f_key, self.f_spring, self.old_key, self.old_spring,
             self.counts, self.g_pstart, self.g_plist, self.pos_ref, self.ang_ref, self.scratch,
-            self.g_count, *self.edge_grid,
+            self.g_count, self.staging, *self.edge_grid,
             self.pair_out, self.g_flag, self.g_disp, self.g_cross, exit_y,
             self._exit is not None, self.exited, self.ev_time, self.ev_grain, self.ev_vel,
             self.ev_count, self.ledger, self.diag)

@@ -38,7 +38,9 @@ def feature_key(i, j, side, v, e):
 
 
 @nb.njit(cache=True, inline="always")
-def _point_segment_distance(px, py, ax, ay, bx, by):
+def _point_segment_distance2(px, py, ax, ay, bx, by):
+    """Squared distance from P to segment AB [length²] (compared with squared cut-offs:
+    no square root in the candidate search)."""
     ex = bx - ax
     ey = by - ay
     ll = ex * ex + ey * ey
@@ -46,7 +48,7 @@ def _point_segment_distance(px, py, ax, ay, bx, by):
     t = min(1.0, max(0.0, t))
     dx = px - (ax + t * ex)
     dy = py - (ay + t * ey)
-    return math.sqrt(dx * dx + dy * dy)
+    return dx * dx + dy * dy
 
 
 @nb.njit(cache=True, inline="always")
@@ -72,17 +74,19 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
     about linear in vertices, not vertices × edges.
     """
     cut = owner_r + other_r + skin
+    cut2 = cut * cut
+    reach2 = (other_reach + owner_r + skin) ** 2
     use_grid = other_n >= 3 and not (kind == KIND_WALL and side == 0)
     nv = 0
     for v in range(owner_n):
         px, py = _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b)
         if kind == KIND_WALL and side == 0:
-            d = _point_segment_distance(px, py, wall_a[j, 0], wall_a[j, 1], wall_b[j, 0],
-                                        wall_b[j, 1])
-            if d < cut:
+            d2 = _point_segment_distance2(px, py, wall_a[j, 0], wall_a[j, 1], wall_b[j, 0],
+                                          wall_b[j, 1])
+            if d2 < cut2:
                 vbuf[nv] = v
                 nv += 1
-        elif math.hypot(px - other_x, py - other_y) < other_reach + owner_r + skin:
+        elif (px - other_x) ** 2 + (py - other_y) ** 2 < reach2:
             vbuf[nv] = v
             nv += 1
     if nv == 0:
@@ -96,6 +100,7 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
         else:
             ebuf[0] = 0
             ne = 1
+    inv_cell = 1.0 / grid_meta[other_s, 2] if use_grid else 0.0
     for a in range(nv):
         v = vbuf[a]
         px, py = _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b)
@@ -108,8 +113,8 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
             bx = other_cos * dx + other_sin * dy
             by = -other_sin * dx + other_cos * dy
             g = int(grid_meta[other_s, 3])
-            cx = int(math.floor((bx - grid_meta[other_s, 0]) / grid_meta[other_s, 2]))
-            cy = int(math.floor((by - grid_meta[other_s, 1]) / grid_meta[other_s, 2]))
+            cx = int(math.floor((bx - grid_meta[other_s, 0]) * inv_cell))
+            cy = int(math.floor((by - grid_meta[other_s, 1]) * inv_cell))
             if cx < 0 or cy < 0 or cx >= g or cy >= g:
                 continue
             c = grid_start[other_s] + cx * g + cy
@@ -118,15 +123,16 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
         for b in range(first, last):
             e = grid_edges[b] if use_grid else ebuf[b]
             if e < 0:
-                d = math.hypot(px - other_x, py - other_y)
+                d2 = (px - other_x) ** 2 + (py - other_y) ** 2
             elif kind == KIND_WALL and side == 0:
-                d = _point_segment_distance(px, py, wall_a[j, 0], wall_a[j, 1], wall_b[j, 0],
-                                            wall_b[j, 1])
+                d2 = _point_segment_distance2(px, py, wall_a[j, 0], wall_a[j, 1], wall_b[j, 0],
+                                              wall_b[j, 1])
             else:
                 ia = other_off + e
-                ib = other_off + (e + 1) % other_n
-                d = _point_segment_distance(px, py, wv[ia, 0], wv[ia, 1], wv[ib, 0], wv[ib, 1])
-            if d < cut:
+                ib = ia + 1 if e + 1 < other_n else other_off
+                d2 = _point_segment_distance2(px, py, wv[ia, 0], wv[ia, 1], wv[ib, 0],
+                                              wv[ib, 1])
+            if d2 < cut2:
                 if nf < cap:
                     f_side[nf] = side
                     f_v[nf] = v
@@ -196,12 +202,14 @@ def _segments_meet_box(a, b, lo, hi):
 def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff, wv, s_cnt,
                  s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
                  cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
-                 cap_f, vbuf, ebuf, partners, grid_meta, grid_start, grid_cells, grid_edges):
+                 cap_p, cap_f, vbuf, ebuf, partners, grid_meta, grid_start, grid_cells,
+                 grid_edges):
     """Pairs (i, j > i) and walls of grain i with their features, in key order.
 
     With ``write`` false only counts; with ``write`` true fills the lists from the given
-    offsets. Returns (pairs, features) of grain i. Both passes run the same code, so the
-    counts match the fill exactly.
+    offsets, writing nothing at or beyond index ``cap_p`` (pairs) / ``cap_f`` (features).
+    Returns the true (pairs, features) of grain i, written or not: a caller compares them
+    with the room it gave.
     """
     ncx = cell_head.shape[0]
     ncy = cell_head.shape[1]
@@ -219,7 +227,8 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
             while j >= 0:
                 if j > i:
                     sj = shape_of[j]
-                    if math.hypot(pos[j, 0] - xi, pos[j, 1] - yi) < bi + s_bound[sj] + skin:
+                    reach = bi + s_bound[sj] + skin  # squared: libm's hypot is a call
+                    if (pos[j, 0] - xi) ** 2 + (pos[j, 1] - yi) ** 2 < reach * reach:
                         partners[m] = j
                         m += 1
                 j = cell_next[j]
@@ -231,16 +240,16 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
             b -= 1
         partners[b + 1] = key
     cap = cap_f if write else 0
+    cap_pairs = cap_p if write else 0
     nf = f_base
     np_ = 0
-    ci = math.cos(ang[i])
-    sn_i = math.sin(ang[i])
+    # the body-frame rotation is needed only to look up a polygon's edge grid
+    ci = math.cos(ang[i]) if s_cnt[si] >= 3 else 1.0
+    sn_i = math.sin(ang[i]) if s_cnt[si] >= 3 else 0.0
     for a in range(m):
         j = partners[a]
         sj = shape_of[j]
-        cj = math.cos(ang[j])
-        sn_j = math.sin(ang[j])
-        if write:
+        if pair_base + np_ < cap_pairs:
             pair_i[pair_base + np_] = i
             pair_j[pair_base + np_] = j
             pair_kind[pair_base + np_] = KIND_GRAIN
@@ -255,6 +264,8 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
             nf += 1
             np_ += 1
             continue
+        cj = math.cos(ang[j]) if s_cnt[sj] >= 3 else 1.0
+        sn_j = math.sin(ang[j]) if s_cnt[sj] >= 3 else 0.0
         nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
                            s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
                            bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, nf, cap,
@@ -270,11 +281,11 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
     for w in range(wall_a.shape[0]):
         if not wall_on[w]:
             continue
-        d = _point_segment_distance(xi, yi, wall_a[w, 0], wall_a[w, 1], wall_b[w, 0],
-                                    wall_b[w, 1])
-        if d >= bi + wall_r[w] + skin:
+        d2 = _point_segment_distance2(xi, yi, wall_a[w, 0], wall_a[w, 1], wall_b[w, 0],
+                                      wall_b[w, 1])
+        if d2 >= (bi + wall_r[w] + skin) ** 2:
             continue
-        if write:
+        if pair_base + np_ < cap_pairs:
             pair_i[pair_base + np_] = i
             pair_j[pair_base + np_] = w
             pair_kind[pair_base + np_] = KIND_WALL
@@ -300,16 +311,23 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
             wall_on, domain, skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
             old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, scratch,
-            g_count, grid_meta, grid_start, grid_cells, grid_edges):
+            g_count, staging, grid_meta, grid_start, grid_cells, grid_edges):
     """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
 
-    Two parallel passes over grains — count, then fill at prefix-sum offsets — give the same
-    lists, in the same (key) order, as a serial build, for any thread count. Inactive grains
+    The features are generated once: each grain writes its pairs and features into its own
+    slot of the ``staging`` lists (tuple: pair i, j, kind, first feature, feature side,
+    vertex, edge, key), a slot sized from that grain's counts at the previous build plus a
+    margin; a parallel copy then packs the slots in grain order. The few grains that
+    outgrew their slot are generated again straight into place. The lists come out the same,
+    in the same (key) order, as a serial build, for any thread count. Inactive grains
     (``active[i] == 0``: removed from a silo) and switched-off walls (``wall_on[w] == 0``: an
     opened gate) take no part. ``scratch`` is int64 ``[threads, 2·max vertices + N]``
-    (per-thread buffers); ``g_count`` is int64 ``[2, N + 1]`` (per-grain counts → offsets).
+    (per-thread buffers); ``g_count`` is int64 ``[7, N + 1]``: rows 0–1 pair and feature
+    offsets, rows 2–3 each grain's counts (kept for the next build), rows 4–5 slot offsets,
+    row 6 the previous feature offsets.
     ``domain`` = (xmin, ymin, xmax, ymax, cell size) [length].
     """
+    t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key = staging
     n = pos.shape[0]
     xmin = domain[0]
     ymin = domain[1]
@@ -334,56 +352,106 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
     max_pairs = pair_i.shape[0]
     cap_f = f_side.shape[0]
     maxv = (scratch.shape[1] - n) // 2
-    # pass 1: counts per grain
+    # slots from the previous counts, a quarter more plus a few (none fit at the first build:
+    # then every grain is generated twice, as in a two-pass build)
+    g_count[4, 0] = 0
+    g_count[5, 0] = 0
+    for i in range(n):
+        g_count[4, i + 1] = g_count[4, i] + g_count[2, i] + g_count[2, i] // 4 + 2
+        g_count[5, i + 1] = g_count[5, i] + g_count[3, i] + g_count[3, i] // 4 + 8
+    staged = g_count[4, n] <= t_pi.shape[0] and g_count[5, n] <= t_side.shape[0]
     for i in nb.prange(n):
-        g_count[0, i + 1] = 0
-        g_count[1, i + 1] = 0
+        g_count[2, i] = 0
+        g_count[3, i] = 0
         if not active[i]:
             continue
         t = nb.get_thread_id()
-        np_i, nf_i = _grain_lists(
-            i, False, 0, 0, pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
-            wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, skin,
-            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, cap_f,
-            scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:], grid_meta,
-            grid_start, grid_cells, grid_edges)
-        g_count[0, i + 1] = np_i
-        g_count[1, i + 1] = nf_i
+        if staged:
+            np_i, nf_i = _grain_lists(
+                i, True, g_count[4, i], g_count[5, i], pos, ang, active, shape_of, gvoff, wv,
+                s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+                cell_head, cell_next, skin, t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key,
+                g_count[4, i + 1], g_count[5, i + 1], scratch[t, :maxv],
+                scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:], grid_meta, grid_start,
+                grid_cells, grid_edges)
+        else:
+            np_i, nf_i = _grain_lists(
+                i, False, 0, 0, pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
+                wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, skin,
+                pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, 0, 0,
+                scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:],
+                grid_meta, grid_start, grid_cells, grid_edges)
+        g_count[2, i] = np_i
+        g_count[3, i] = nf_i
+    for i in range(n + 1):  # the old list's per-grain offsets, for carrying springs over
+        g_count[6, i] = g_count[1, i]
     g_count[0, 0] = 0
     g_count[1, 0] = 0
     for i in range(n):
-        g_count[0, i + 1] += g_count[0, i]
-        g_count[1, i + 1] += g_count[1, i]
+        g_count[0, i + 1] = g_count[0, i] + g_count[2, i]
+        g_count[1, i + 1] = g_count[1, i] + g_count[3, i]
     np_ = g_count[0, n]
     nf = g_count[1, n]
     if np_ > max_pairs or 2 * np_ > g_plist.shape[0]:
         return OVERFLOW_PAIRS, np_, nf, -1
     if nf > cap_f:
         return OVERFLOW_FEATURES, np_, nf, -1
-    # pass 2: fill at the offsets
+    # pack the slots in grain order; grains that outgrew theirs are generated in place
     for i in nb.prange(n):
         if not active[i]:
             continue
-        t = nb.get_thread_id()
-        _grain_lists(
-            i, True, g_count[0, i], g_count[1, i], pos, ang, active, shape_of, gvoff, wv,
-            s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
-            cell_head, cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e,
-            f_key, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:],
-            grid_meta, grid_start, grid_cells, grid_edges)
+        fits = (staged and g_count[2, i] <= g_count[4, i + 1] - g_count[4, i]
+                and g_count[3, i] <= g_count[5, i + 1] - g_count[5, i])
+        if fits:
+            p0 = g_count[4, i]
+            q0 = g_count[0, i]
+            shift = g_count[1, i] - g_count[5, i]
+            for a in range(g_count[2, i]):
+                pair_i[q0 + a] = t_pi[p0 + a]
+                pair_j[q0 + a] = t_pj[p0 + a]
+                pair_kind[q0 + a] = t_pk[p0 + a]
+                f_start[q0 + a] = t_fs[p0 + a] + shift
+            f0 = g_count[5, i]
+            h0 = g_count[1, i]
+            for a in range(g_count[3, i]):
+                f_side[h0 + a] = t_side[f0 + a]
+                f_v[h0 + a] = t_v[f0 + a]
+                f_e[h0 + a] = t_e[f0 + a]
+                f_key[h0 + a] = t_key[f0 + a]
+        else:
+            t = nb.get_thread_id()
+            _grain_lists(
+                i, True, g_count[0, i], g_count[1, i], pos, ang, active, shape_of, gvoff, wv,
+                s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+                cell_head, cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
+                f_e, f_key, max_pairs, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv],
+                scratch[t, 2 * maxv:], grid_meta, grid_start, grid_cells, grid_edges)
     f_start[np_] = nf
-    # carry tangential springs over by key (both lists sorted): binary search per feature
-    for f in nb.prange(nf):
-        key = f_key[f]
-        lo = 0
-        hi = n_old
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if old_key[mid] < key:
-                lo = mid + 1
-            else:
-                hi = mid
-        f_spring[f] = old_spring[lo] if (lo < n_old and old_key[lo] == key) else 0.0
+    # carry tangential springs over by key. Both lists are sorted and a grain's features
+    # (keys starting with its index) are one run in each: merge the runs grain by grain. If
+    # the old offsets do not describe the old list (lists reallocated, grains added), a
+    # binary search over the whole old list per feature.
+    if g_count[6, n] == n_old:
+        for i in nb.prange(n):
+            a = g_count[6, i]
+            a_end = g_count[6, i + 1]
+            for f in range(g_count[1, i], g_count[1, i + 1]):
+                key = f_key[f]
+                while a < a_end and old_key[a] < key:
+                    a += 1
+                f_spring[f] = old_spring[a] if (a < a_end and old_key[a] == key) else 0.0
+    else:
+        for f in nb.prange(nf):
+            key = f_key[f]
+            lo = 0
+            hi = n_old
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if old_key[mid] < key:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            f_spring[f] = old_spring[lo] if (lo < n_old and old_key[lo] == key) else 0.0
     # per-grain CSR of pairs (entry p ≥ 0: grain is i of pair p; −p−1: grain is j)
     for g in range(n + 1):
         g_pstart[g] = 0
@@ -393,7 +461,7 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
             g_pstart[pair_j[p] + 1] += 1
     for g in range(n):
         g_pstart[g + 1] += g_pstart[g]
-    fill = g_count[0]  # reuse as per-grain fill cursors
+    fill = g_count[4]  # reuse the slot offsets as per-grain fill cursors
     for g in range(n):
         fill[g] = g_pstart[g]
     for p in range(np_):

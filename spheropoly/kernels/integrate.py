@@ -101,6 +101,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             domain, skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
             old_key, old_spring, counts, g_pstart, g_plist, pos_ref, ang_ref, scratch, g_count,
+            staging,
             grid_meta, grid_start, grid_cells, grid_edges,
             pair_out, g_flag, g_disp, g_cross,
             exit_y, exit_enabled, exited, ev_time, ev_grain, ev_vel, ev_count,
@@ -174,7 +175,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                         omg[g] = gear[g, 1, 2] / dt
                 _world_vertices(g, pos, ang, shape_of, gvoff, sv, s_off, s_cnt, wv)
                 s = shape_of[g]
-                g_disp[g] = (math.hypot(pos[g, 0] - pos_ref[g, 0], pos[g, 1] - pos_ref[g, 1])
+                g_disp[g] = (math.sqrt((pos[g, 0] - pos_ref[g, 0]) ** 2
+                                       + (pos[g, 1] - pos_ref[g, 1]) ** 2)
                              + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
                 if g_disp[g] > half_skin:
                     moved += 1
@@ -222,7 +224,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             need_rebuild = True
         if need_rebuild:
             nf_old = counts[1]
-            for f in range(nf_old):
+            for f in nb.prange(nf_old):
                 old_key[f] = f_key[f]
                 old_spring[f] = f_spring[f]
             code, np_, nf, culprit = rebuild(
@@ -230,7 +232,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 wall_r, wall_on, domain, skin, cell_head, cell_next, pair_i, pair_j, pair_kind,
                 f_start,
                 f_side, f_v, f_e, f_key, f_spring, old_key, old_spring, nf_old, g_pstart,
-                g_plist, pos_ref, ang_ref, scratch, g_count, grid_meta, grid_start, grid_cells,
+                g_plist, pos_ref, ang_ref, scratch, g_count, staging, grid_meta, grid_start,
+                grid_cells,
                 grid_edges)
             if code != REBUILD_OK:
                 diag[0] = culprit
