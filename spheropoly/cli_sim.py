@@ -126,7 +126,11 @@ def _cmd_bench(args):
         if kind not in SHAPES:
             raise ConfigError(f"--shape {kind}: unknown benchmark shape; use one of "
                               + ", ".join(SHAPES))
-        r = run_benchmark(kind, n=args.grains, duration=args.duration, threads=args.threads)
+        if args.skin is not None and not args.skin > 0:
+            raise ConfigError(f"--skin {args.skin}: the Verlet skin must be a positive length "
+                              "(in grain diameters)")
+        r = run_benchmark(kind, n=args.grains, duration=args.duration, threads=args.threads,
+                          skin=args.skin)
         rows.append(r)
         print(f"{kind}: {r['particle_steps_per_second']:.3g} particle-steps/s "
               f"({r['grains']} grains, {r['steps']} steps, energy residual "
@@ -167,5 +171,7 @@ def add_commands(sub):
     bench.add_argument("--grains", type=int, default=2000)
     bench.add_argument("--duration", type=float, default=4.0, help="simulated time")
     bench.add_argument("--threads", type=int, help="numba threads (default: all cores)")
+    bench.add_argument("--skin", type=float,
+                       help="Verlet skin in grain diameters (default: the Simulation's choice)")
     bench.add_argument("--table", help="also write the markdown table here")
     bench.set_defaults(func=_cmd_bench)

@@ -56,8 +56,8 @@ class Simulation:
       domain: ((x_min, y_min), (x_max, y_max)) [length]; a grain leaving it stops the run.
         Default: the box around grains and walls, padded by its own size.
       skin: Verlet skin [length]; default 0.1 × the mean equivalent diameter for shapes of up
-        to 8 vertices, and the mean sweep radius (between 0.02 and 0.1 diameters) for shapes
-        with more (cows), whose candidate features grow with the cut-off.
+        to 8 vertices, and 0.4 × the mean sweep radius (between 0.01 and 0.1 diameters) for
+        shapes with more (cows), whose candidate features grow with the cut-off.
       max_overlap_fraction: stop when an overlap exceeds this fraction of the smaller sweep
         radius of the pair (beyond it the cores nearly touch and contacts can be lost).
       chunk: steps per kernel call (the Python loop checks and reports between chunks).
@@ -225,9 +225,11 @@ class Simulation:
             self.skin = 0.1 * diam  # few candidates per pair: rebuilds are what costs
         else:
             # many vertices: candidates grow with the vertex–edge cut-off r_i + r_j + skin, so
-            # keep the skin near the sweep radius (rebuilds are cheap with the edge grids)
+            # keep the skin a fraction of the sweep radius (rebuilds are cheap with the edge
+            # grids). Settled pile of 2000 cows, r = 0.05 d: skin 0.05/0.035/0.025/0.018 d
+            # gave 1.6/2.1/2.5/2.8e6 particle-steps/s (docs/benchmarks.md)
             mean_r = float(np.mean(self.packed.radii[shape_of]))
-            self.skin = max(0.02 * diam, min(0.1 * diam, mean_r))
+            self.skin = max(0.01 * diam, min(0.1 * diam, 0.4 * mean_r))
         self._build_domain()
         self.rotate = not (self.packed.max_vertices == 1 and self.model.tangential == "none"
                            and self.wall_model.tangential == "none")

@@ -248,13 +248,16 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             counts[2] += 1
         # ---- 3. contact forces ----------------------------------------------------------
         n_pairs = counts[0]
+        # forces of the current state without a step: Δt = 0 for the laws, so that tangential
+        # springs are not advanced (ξ += v_t Δt) by a mere recomputation (refresh, first build)
+        dt_laws = 0.0 if (first and compute_only) else dt
         lost = 0.0
         elastic = 0.0
         for p in nb.prange(n_pairs):
             pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_spring,
                         pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
                         s_convex, e_inv2, (wall_a, wall_b, wall_r), law_gg, law_gw, normal_id,
-                        tangential_id, dt, max_overlap_fraction, pair_out)
+                        tangential_id, dt_laws, max_overlap_fraction, pair_out)
             lost += pair_out[p, 4]  # the ledger only: its summation order may vary
             elastic += pair_out[p, 5]
         # ---- 4. accelerations and post-force update -------------------------------------

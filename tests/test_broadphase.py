@@ -1,0 +1,76 @@
+"""The list rebuild: staged (one generation per grain) and counted builds give the same lists.
+
+The rebuild writes each grain's pairs and features into a slot sized from the previous build
+and regenerates in place only the grains that outgrew it; a build without previous counts
+(first build, lists just reallocated) counts first and then fills. Both must give the same
+lists, in the same key order, with the same tangential springs carried over.
+"""
+
+import copy
+
+import numpy as np
+
+from spheropoly.bench import settle_scene
+
+LISTS = ("pair_i", "pair_j", "pair_kind", "f_start", "f_side", "f_v", "f_e", "f_key",
+         "f_spring")
+
+
+def _lists(sim):
+    n_pairs, n_features = int(sim.counts[0]), int(sim.counts[1])
+    out = {}
+    for name in LISTS:
+        a = getattr(sim, name)
+        size = n_pairs + (1 if name == "f_start" else 0) if name.startswith("pair") or \
+            name == "f_start" else n_features
+        out[name] = a[:size].copy()
+    return out
+
+
+def test_staged_and_counted_rebuilds_give_the_same_lists():
+    sim = settle_scene("cow", n=120, width=14.0, seed=2)
+    sim.run(until=3.0)  # a pile, with sliding contacts, under grains still falling
+    assert sim.contact_count() > 50
+    assert np.count_nonzero(sim.f_spring[:sim.counts[1]]) > 50  # springs to carry over
+
+    staged = copy.deepcopy(sim)
+    staged.refresh()  # slots from the previous build's counts
+
+    counted = copy.deepcopy(sim)
+    counted.g_count[:] = 0  # no previous counts: count, then fill; springs by binary search
+    counted.refresh()
+
+    mixed = copy.deepcopy(sim)
+    mixed.g_count[2:4, ::2] = 0  # every other grain's slot too small: regenerated in place
+    mixed.refresh()
+
+    reference = _lists(staged)
+    assert len(reference["f_key"]) > 1000
+    assert np.all(np.diff(reference["f_key"]) > 0)  # strictly sorted keys
+    for other in (counted, mixed):
+        got = _lists(other)
+        for name in LISTS:
+            assert np.array_equal(got[name], reference[name]), name
+    # the carried springs are the old ones, key by key
+    old = dict(zip(sim.f_key[:sim.counts[1]].tolist(), sim.f_spring[:sim.counts[1]].tolist()))
+    carried = np.array([old.get(k, 0.0) for k in reference["f_key"].tolist()])
+    # the old spring of each key (a wrong key would give another contact's spring, or zero);
+    # springs held at the Coulomb limit are re-clipped, ξ = −μF_n/k_t, with F_n recomputed from
+    # the end-of-step velocities (a step saw v + aΔt): up to ~1e-2 relative in the dashpot
+    assert np.allclose(reference["f_spring"], carried, rtol=0.05, atol=0.0)
+    assert np.array_equal(reference["f_spring"] != 0, carried != 0)
+    assert np.count_nonzero(carried) > 50
+
+
+def test_refresh_does_not_advance_tangential_springs():
+    """Recomputing forces for the current state (refresh, first build) is not a time step:
+    ξ ← ξ + v_t Δt must not happen, or every gate opening or reinjection would add Δt of
+    tangential history to all sliding contacts."""
+    sim = settle_scene("hexagon", n=120, width=14.0, seed=4)
+    sim.run(until=2.0)
+    sim.refresh()  # lists for this very state; springs at the Coulomb limit re-clipped once
+    before = sim.f_spring[:sim.counts[1]].copy()
+    assert np.count_nonzero(before) > 20
+    for _ in range(5):
+        sim.refresh()
+    assert np.array_equal(sim.f_spring[:sim.counts[1]], before)
