@@ -83,7 +83,12 @@ def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, ski
     e0 = sim.energy()
     steps = int(math.ceil(duration / sim.dt))
     wall = time.perf_counter()
-    sim.run(steps=steps)
+    early = steps - steps // 4
+    sim.run(steps=early)
+    # the last quarter on its own: the pile is densest there (settled, if the run is long)
+    k0, p0 = sim.timings["kernel_seconds"], sim.timings["particle_steps"]
+    sim.run(steps=steps - early)
+    late_rate = (sim.timings["particle_steps"] - p0) / (sim.timings["kernel_seconds"] - k0)
     wall = time.perf_counter() - wall
     e1 = sim.energy()
     dropped = e0["potential"] - e1["potential"]
@@ -98,6 +103,8 @@ def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, ski
         "kernel_seconds": sim.timings["kernel_seconds"],
         "wall_seconds": wall,
         "particle_steps_per_second": sim.timings["particle_steps"] / sim.timings["kernel_seconds"],
+        "last_quarter_particle_steps_per_second": late_rate,
+        "skin": sim.skin,
         "list_rebuilds": int(sim.counts[2]),
         "contacts_per_grain": 2.0 * sim.contact_count() / n,
         "kinetic_over_dropped": (e1["kinetic"] + e1["rotational"]) / dropped,
@@ -107,12 +114,13 @@ def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, ski
 
 def format_table(rows):
     head = ("| shape | grains | vertices | threads | Δt | steps | particle-steps/s | "
-            "rebuilds | contacts/grain | KE/ΔE_pot | energy residual |")
-    lines = [head, "|" + "---|" * 11]
+            "last quarter | skin | rebuilds | contacts/grain | KE/ΔE_pot | energy residual |")
+    lines = [head, "|" + "---|" * 13]
     for r in rows:
         lines.append(
             f"| {r['shape']} | {r['grains']} | {r['vertices_per_grain']:.0f} | {r['threads']} | "
             f"{r['dt']:.3g} | {r['steps']} | {r['particle_steps_per_second']:.3g} | "
+            f"{r['last_quarter_particle_steps_per_second']:.3g} | {r['skin']:.3g} | "
             f"{r['list_rebuilds']} | {r['contacts_per_grain']:.2f} | "
             f"{r['kinetic_over_dropped']:.2g} | {r['energy_residual']:.2g} |")
     return "\n".join(lines)

@@ -133,7 +133,8 @@ def _cmd_bench(args):
                           skin=args.skin)
         rows.append(r)
         print(f"{kind}: {r['particle_steps_per_second']:.3g} particle-steps/s "
-              f"({r['grains']} grains, {r['steps']} steps, energy residual "
+              f"(last quarter {r['last_quarter_particle_steps_per_second']:.3g}; "
+              f"{r['grains']} grains, {r['steps']} steps, energy residual "
               f"{r['energy_residual']:.2g})", flush=True)
     table = format_table(rows)
     print(table)

@@ -74,3 +74,20 @@ def test_refresh_does_not_advance_tangential_springs():
     for _ in range(5):
         sim.refresh()
     assert np.array_equal(sim.f_spring[:sim.counts[1]], before)
+
+
+def test_trajectory_does_not_depend_on_the_skin():
+    """The skin only decides how many candidates are listed and how often lists are rebuilt:
+    every contact within reach is in the lists whatever the skin, and a listed feature that is
+    not in contact adds exactly zero. Two skins 3× apart (≈ 3× the rebuilds) must give
+    bitwise the same trajectory; a contact missed by a stale list would show here."""
+    runs = []
+    for skin in (0.045, 0.015):
+        sim = settle_scene("cow", n=60, width=10.0, seed=5, skin=skin)
+        sim.run(until=2.5)
+        runs.append((sim.positions.copy(), sim.angles.copy(), int(sim.counts[2]),
+                     sim.contact_count()))
+    assert runs[0][3] > 20  # a pile with contacts, not a free fall
+    assert runs[1][2] > 2 * runs[0][2]  # the small skin rebuilt far more often
+    assert np.array_equal(runs[0][0], runs[1][0])
+    assert np.array_equal(runs[0][1], runs[1][1])
