@@ -211,6 +211,8 @@ class Simulation:
         self.wall_a = np.array([x[0] for x in w]).reshape(-1, 2)
         self.wall_b = np.array([x[1] for x in w]).reshape(-1, 2)
         self.wall_r = np.array([x[2] for x in w], dtype=float)
+        # the same, one row per wall (x_a, y_a, x_b, y_b, r), for the force kernel
+        self.walls = np.hstack([self.wall_a, self.wall_b, self.wall_r[:, None]]).reshape(-1, 5)
         if not hasattr(self, "wall_on") or len(self.wall_on) != len(w):
             self.wall_on = np.ones(len(w), dtype=np.int8)
 
@@ -376,7 +378,7 @@ class Simulation:
             self.wv, self.packed.vertices, self.packed.offsets, self.packed.counts,
             self.packed.radii, self.packed.bounding_radii, self.packed.convex,
             self.edge_inv_len2, self.wall_a,
-            self.wall_b, self.wall_r, self.wall_on, m.params(), w.params(), m.normal_id,
+            self.wall_b, self.wall_r, self.walls, self.wall_on, m.params(), w.params(), m.normal_id,
             m.tangential_id,
             self.max_overlap_fraction, self.gear, coef, self.domain, self.skin, self.cell_head,
             self.cell_next, self.pair_i, self.pair_j, self.pair_kind, self.f_start, self.f_side,
