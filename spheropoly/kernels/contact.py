@@ -256,12 +256,37 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
     energy = 0.0
     worst = 0.0
     active = 0
+    # two polygons (or pills): every feature is a vertex against a core edge, so the
+    # distance test can run first, branch-free (selects, a clamp); only the few features
+    # within reach go on to the exact closest point and the counting rule below
+    lean = kind == KIND_GRAIN and ni >= 2 and nj >= 2
+    eoffi = s_off[si]
+    reach2 = (ri + rj) * (ri + rj)
     for f in range(f_start[p], f_start[p + 1]):
         side = f_side[f]
         v = f_v[f]
         e = f_e[f]
         # owner point P (a vertex) and closest point Q on the other body's feature
-        if side == 0:
+        if lean:
+            own = offi if side == 0 else offj
+            oth = offj if side == 0 else offi
+            n_o = nj if side == 0 else ni
+            px = wv[own + v, 0]
+            py = wv[own + v, 1]
+            ia = oth + e
+            ib = ia + 1 if e + 1 < n_o else oth
+            ax = wv[ia, 0]
+            ay = wv[ia, 1]
+            ex = wv[ib, 0] - ax
+            ey = wv[ib, 1] - ay
+            t = ((px - ax) * ex + (py - ay) * ey) * e_inv2[(eoffj if side == 0 else eoffi) + e]
+            t = min(1.0, max(0.0, t))
+            dx = px - ax - t * ex
+            dy = py - ay - t * ey
+            if dx * dx + dy * dy >= reach2:
+                f_spring[f] = 0.0
+                continue
+        elif side == 0:
             px = wv[offi + v, 0]
             py = wv[offi + v, 1]
         elif kind == KIND_GRAIN:
@@ -299,7 +324,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
                 by = wv[ib, 1]
                 ex = bx - ax
                 ey = by - ay
-                inv_ll = e_inv2[(eoffj if side == 0 else s_off[si]) + e]
+                inv_ll = e_inv2[(eoffj if side == 0 else eoffi) + e]
             t = ((px - ax) * ex + (py - ay) * ey) * inv_ll
             endpoint = t <= 0.0 or t >= 1.0
             if t <= 0.0:
@@ -385,9 +410,12 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
                     continue
                 dvx = px - wx
                 dvy = py - wy
-                dvv = math.sqrt(dvx * dvx + dvy * dvy)
+                dvv2 = dvx * dvx + dvy * dvy
+                if dvv2 >= reach2 or dvv2 == 0.0:  # the usual case: the corners are apart
+                    continue
+                dvv = math.sqrt(dvv2)
                 delta_vv = ri + rj - dvv
-                if delta_vv <= 0.0 or dvv == 0.0:
+                if delta_vv <= 0.0:
                     continue
                 if not _inside_an_edge_at(wv, offi, ni, v, px, py, wx, wy):
                     continue
