@@ -1,10 +1,11 @@
 """Broadphase: cell lists, grain-level Verlet pairs and vertex–edge level feature lists.
 
-Rebuilt (serially, so the lists and their order are deterministic) whenever some vertex may
-have moved more than half the skin since the last build; between builds every contact that
-can form is already in the lists. Cost: O(N) for the cell list, and per close pair
-O(n_i + n_j + close features): vertices are first filtered against the other body's bounding
-circle, edges against this body's, so the cost grows about linearly with vertices per grain.
+Rebuilt (in parallel, into a deterministic order) whenever the two largest vertex
+displacements since the last build sum to more than the skin: no pair of bodies can then have
+closed the skin, so between builds every contact that can form is already in the lists.
+Cost: O(N) for the cell list, and per close pair O(n_i + n_j + close features): vertices are
+first filtered against the other body's bounding circle, then look up the other body's edge
+grid, so the cost grows about linearly with vertices per grain.
 
 Tangential springs survive a rebuild: every feature has a key (i, j, side, vertex, edge); the
 old and new lists are both sorted by key, and a merge copies each surviving spring.

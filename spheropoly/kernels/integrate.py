@@ -4,8 +4,8 @@ One step, in order:
   1. per grain (parallel): integrator's pre-force update (Verlet: half kick + drift; Euler:
      kick + drift; Gear: predict), world vertices, displacement since the last list build,
      crossing of the exit line, domain check;
-  2. serial: record exit events in grain order, rebuild lists if a vertex may have moved more
-     than skin/2, stop on a flagged grain;
+  2. serial: record exit events in grain order, rebuild lists if the two largest vertex
+     displacements since the last build sum to more than the skin, stop on a flagged grain;
   3. per pair (parallel): contact forces into the pair's own row (no atomics);
   4. per grain (parallel): sum its pairs' rows in list order (deterministic for any thread
      count), acceleration, integrator's post-force update (Verlet: half kick; Gear: correct),
@@ -133,6 +133,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
         # parallel region costs a thread wake-up (~2.5 µs), a sizeable share of a disk step
         half_skin = 0.5 * skin
         moved = 0
+        top = 0.0
         crossings = 0
         if not (first and (compute_only or resume)):
             for g in nb.prange(n):
@@ -181,6 +182,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                              + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
                 if g_disp[g] > half_skin:
                     moved += 1
+                top = max(top, g_disp[g])
                 if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
                     g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
                     crossings += 1
@@ -217,7 +219,16 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                         ev_vel[b, 0] = vx
                         ev_vel[b, 1] = vy
                         b -= 1
-            need_rebuild = moved > 0 or (first and resume)
+            # A pair's features stay valid while the two bodies' displacements sum to at
+            # most the skin: rebuild when the two largest do, not when any one passes half
+            # the skin — a single rattler or falling grain no longer halves the interval.
+            need_rebuild = moved >= 2 or (first and resume)
+            if moved == 1 and not need_rebuild:
+                second = 0.0
+                for g in nb.prange(n):
+                    if g_disp[g] < top:
+                        second = max(second, g_disp[g])
+                need_rebuild = top + second > skin
         else:
             for g in nb.prange(n):
                 if active[g]:
