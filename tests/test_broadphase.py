@@ -54,7 +54,9 @@ def test_staged_and_counted_rebuilds_give_the_same_lists():
     # the carried springs are the old ones, key by key
     old = dict(zip(sim.f_key[:sim.counts[1]].tolist(), sim.f_spring[:sim.counts[1]].tolist()))
     carried = np.array([old.get(k, 0.0) for k in reference["f_key"].tolist()])
-    # the old spring of each key (a wrong key would give another contact's spring, or zero);
+    # (the two carry-overs above, a per-grain merge and a binary search, agree bitwise.)
+    # Against the old list: the old spring of each key (a wrong key would give another
+    # contact's spring, or zero);
     # springs held at the Coulomb limit are re-clipped, ξ = −μF_n/k_t, with F_n recomputed from
     # the end-of-step velocities (a step saw v + aΔt): up to ~1e-2 relative in the dashpot
     assert np.allclose(reference["f_spring"], carried, rtol=0.05, atol=0.0)
