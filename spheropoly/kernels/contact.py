@@ -277,12 +277,14 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
             ib = ia + 1 if e + 1 < n_o else oth
             ax = wv[ia, 0]
             ay = wv[ia, 1]
-            ex = wv[ib, 0] - ax
-            ey = wv[ib, 1] - ay
+            bx = wv[ib, 0]
+            by = wv[ib, 1]
+            ex = bx - ax
+            ey = by - ay
             t = ((px - ax) * ex + (py - ay) * ey) * e_inv2[(eoffj if side == 0 else eoffi) + e]
-            t = min(1.0, max(0.0, t))
-            dx = px - ax - t * ex
-            dy = py - ay - t * ey
+            tc = min(1.0, max(0.0, t))
+            dx = px - ax - tc * ex
+            dy = py - ay - tc * ey
             if dx * dx + dy * dy >= reach2:
                 f_spring[f] = 0.0
                 continue
@@ -302,18 +304,20 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
             endpoint = True
             end_x = qx
             end_y = qy
-            if (px - qx) * (px - qx) + (py - qy) * (py - qy) >= (ri + rj) * (ri + rj):
+            if (px - qx) * (px - qx) + (py - qy) * (py - qy) >= reach2:
                 f_spring[f] = 0.0
                 continue
         else:
-            if side == 0 and kind == KIND_WALL:
+            if lean:
+                pass  # edge A→B, E and the unclamped t are those of the pre-test
+            elif side == 0 and kind == KIND_WALL:
                 ax = walls[j, 0]
                 ay = walls[j, 1]
                 bx = walls[j, 2]
                 by = walls[j, 3]
                 ex = bx - ax
                 ey = by - ay
-                inv_ll = 1.0 / (ex * ex + ey * ey)
+                t = ((px - ax) * ex + (py - ay) * ey) * (1.0 / (ex * ex + ey * ey))
             else:
                 off_other = offj if side == 0 else offi
                 ia = off_other + e
@@ -324,8 +328,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
                 by = wv[ib, 1]
                 ex = bx - ax
                 ey = by - ay
-                inv_ll = e_inv2[(eoffj if side == 0 else eoffi) + e]
-            t = ((px - ax) * ex + (py - ay) * ey) * inv_ll
+                t = ((px - ax) * ex + (py - ay) * ey) * e_inv2[(eoffj if side == 0 else eoffi) + e]
             endpoint = t <= 0.0 or t >= 1.0
             if t <= 0.0:
                 end_x = ax
@@ -339,8 +342,8 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
             else:
                 qx = ax + t * ex
                 qy = ay + t * ey
-            if (px - qx) * (px - qx) + (py - qy) * (py - qy) >= (ri + rj) * (ri + rj):
-                f_spring[f] = 0.0  # apart: the common case, decided before any other work
+            if (px - qx) * (px - qx) + (py - qy) * (py - qy) >= reach2:
+                f_spring[f] = 0.0  # apart (for two polygons the pre-test took most of these)
                 continue
             if endpoint:
                 # a polygon's edge end counts only from the edge that starts there (t ≤ 0),
