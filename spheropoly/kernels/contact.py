@@ -26,7 +26,8 @@ import math
 
 import numba as nb
 
-from .laws import dissipated_energy, normal_force, stored_energy, tangential_force
+from .laws import (damping_coefficient, dissipated_energy, normal_force_damped, stored_energy,
+                 tangential_force)
 
 KIND_GRAIN = 0
 KIND_WALL = 1
@@ -71,7 +72,7 @@ def _inside_an_edge_at(wv, off, n, v, px, py, wx, wy):
 
 @nb.njit(cache=True, inline="always")
 def _normal_pair(px, py, wx, wy, dist, delta, r_w, xo, yo, vxo, vyo, wo, xt, yt, vxt, vyt,
-                 wt, inv_m, normal_id, law, dt):
+                 wt, gamma, normal_id, law, dt):
     """Normal force (no friction) of a vertex–vertex overlap between P (owner) and W.
 
     Returns (fx, fy) on the owner, contact point, energy dissipated this step, stored energy.
@@ -84,15 +85,14 @@ def _normal_pair(px, py, wx, wy, dist, delta, r_w, xo, yo, vxo, vyo, wo, xt, yt,
     vrx = (vxo - wo * (ry - yo)) - (vxt - wt * (ry - yt))
     vry = (vyo + wo * (rx - xo)) - (vyt + wt * (rx - xt))
     rate = -(vrx * nx + vry * ny)
-    reduced = 1.0 / inv_m if inv_m > 0.0 else 0.0
-    fn = normal_force(normal_id, law, delta, rate, reduced, dt)
+    fn = normal_force_damped(normal_id, law, delta, rate, gamma, dt)
     lost = (fn - law[0] * delta) * rate * dt
     return fn * nx, fn * ny, rx, ry, lost, 0.5 * law[0] * delta * delta
 
 
 @nb.njit(cache=True, inline="always")
 def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vyt, wt,
-             inv_m, spring, normal_id, tangential_id, law, dt):
+             gamma, spring, normal_id, tangential_id, law, dt):
     """Force of one overlapping vertex–feature pair.
 
     Returns (fx, fy) on the owner, contact point (rx, ry), updated spring, energy dissipated
@@ -121,8 +121,7 @@ def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vy
     vry = (vyo + wo * (rx - xo)) - (vyt + wt * (rx - xt))
     vn = vrx * nx + vry * ny
     vt = vrx * tx + vry * ty
-    reduced = 1.0 / inv_m if inv_m > 0.0 else 0.0
-    fn = normal_force(normal_id, law, delta, -vn, reduced, dt)
+    fn = normal_force_damped(normal_id, law, delta, -vn, gamma, dt)
     spring_old = spring
     ft, spring = tangential_force(tangential_id, law, fn, delta, vt, spring, dt)
     fx = fn * nx + ft * tx
@@ -171,7 +170,8 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, norma
     vn = vrx * nx + vry * ny
     vt = -vrx * ny + vry * nx
     inv_m = inv_mass[i] + inv_mass[j]
-    fn = normal_force(normal_id, law, delta, -vn, 1.0 / inv_m, dt)
+    fn = normal_force_damped(normal_id, law, delta, -vn,
+                             damping_coefficient(law, 1.0 / inv_m), dt)
     spring_old = f_spring[f]
     ft, spring = tangential_force(tangential_id, law, fn, delta, vt, spring_old, dt)
     f_spring[f] = spring
@@ -256,6 +256,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
     energy = 0.0
     worst = 0.0
     active = 0
+    gamma = -1.0
     # two polygons (or pills): every feature is a vertex against a core edge, so the
     # distance test can run first, branch-free (selects, a clamp); only the few features
     # within reach go on to the exact closest point and the counting rule below
@@ -366,18 +367,20 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
             if not _in_vertex_region(wv, offi, ni, v, px, py, end_x, end_y):
                 f_spring[f] = 0.0
                 continue
+        if gamma < 0.0:  # the pair's damping, once, at its first contact
+            gamma = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
         if side == 0:
             r_own = ri
             r_oth = rj
             fx, fy, rx, ry, spring, pw, en, delta = _contact(
                 px, py, qx, qy, r_own, r_oth, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj, wj,
-                inv_m, f_spring[f], normal_id, tangential_id, law, dt)
+                gamma, f_spring[f], normal_id, tangential_id, law, dt)
         else:
             r_own = rj
             r_oth = ri
             fx, fy, rx, ry, spring, pw, en, delta = _contact(
                 px, py, qx, qy, r_own, r_oth, xj, yj, vxj, vyj, wj, xi, yi, vxi, vyi, wi,
-                inv_m, f_spring[f], normal_id, tangential_id, law, dt)
+                gamma, f_spring[f], normal_id, tangential_id, law, dt)
             fx = -fx  # force on i
             fy = -fy
         f_spring[f] = spring
@@ -390,10 +393,9 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
         tj -= (rx - xj) * fy - (ry - yj) * fx
         lost += pw
         energy += en
-        ratio = delta / allowed if allowed > 0.0 else math.inf
-        if ratio > worst:
-            worst = ratio
-        if side == 0 and not endpoint and ni >= 2 and (ni == 2 or s_convex[s_off[si] + v]):
+        if delta > worst:
+            worst = delta
+        if side == 0 and not endpoint and ni >= 2 and (ni == 2 or s_convex[eoffi + v]):
             # Crossing corners: P (vertex v of i) inside an edge of j next to a corner W of j,
             # and W inside an edge of i next to P. Both interior contacts count; their shared
             # corner overlap is taken out once: a central term −½k⟨r_i + r_j − |P − W|⟩²
@@ -401,21 +403,17 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
             # turns into the (uncounted) vertex–vertex one exactly, so energy and force stay
             # continuous (see docs/contact-model.md).
             for end in range(2):
-                if end == 0:
-                    wx = ax
-                    wy = ay
-                    w_index = e
-                else:
-                    wx = bx
-                    wy = by
-                    w_index = (e + 1) % nj
-                if kind == KIND_GRAIN and nj >= 3 and s_convex[s_off[shape_of[j]] + w_index] == 0:
-                    continue
+                wx = ax if end == 0 else bx
+                wy = ay if end == 0 else by
                 dvx = px - wx
                 dvy = py - wy
                 dvv2 = dvx * dvx + dvy * dvy
                 if dvv2 >= reach2 or dvv2 == 0.0:  # the usual case: the corners are apart
                     continue
+                if kind == KIND_GRAIN and nj >= 3:
+                    w_index = e if end == 0 else (e + 1 if e + 1 < nj else 0)
+                    if s_convex[eoffj + w_index] == 0:
+                        continue
                 dvv = math.sqrt(dvv2)
                 delta_vv = ri + rj - dvv
                 if delta_vv <= 0.0:
@@ -424,7 +422,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
                     continue
                 fx, fy, rx, ry, pw, en = _normal_pair(
                     px, py, wx, wy, dvv, delta_vv, rj, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj,
-                    wj, inv_m, normal_id, law, dt)
+                    wj, gamma, normal_id, law, dt)
                 fxi -= fx
                 fyi -= fy
                 ti -= (rx - xi) * fy - (ry - yi) * fx
@@ -437,5 +435,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
     out[p, 3] = tj
     out[p, 4] = lost
     out[p, 5] = energy
+    if active > 0:  # the deepest overlap over the allowed one (one division per pair)
+        worst = worst / allowed if allowed > 0.0 else math.inf
     out[p, 6] = worst
     out[p, 7] = active

@@ -46,8 +46,17 @@ N_PARAMS = 6
 
 
 @nb.njit(cache=True, inline="always")
-def normal_force(law_id, law, delta, delta_rate, reduced_mass, dt):
-    """F_n ≥ 0 [force] for overlap ``delta`` [length] and its rate [length/time].
+def damping_coefficient(law, reduced_mass):
+    """γ_n of N.1 [force·time/length]: 2ζ√(m* k_n) from a restitution coefficient, or the
+    γ_n given. One value per pair of bodies: a pair computes it once for all its contacts."""
+    zeta = law[P_ZETA]
+    return 2.0 * zeta * math.sqrt(reduced_mass * law[P_KN]) if zeta >= 0.0 else law[P_GAMMA]
+
+
+@nb.njit(cache=True, inline="always")
+def normal_force_damped(law_id, law, delta, delta_rate, gamma, dt):
+    """F_n ≥ 0 [force] for overlap ``delta`` [length], its rate [length/time] and the pair's
+    damping coefficient ``gamma`` (:func:`damping_coefficient`) [force·time/length].
 
     Contact onset: the dashpot force jumps from 0 to γδ̇ at first touch, which a time-stepper
     sees at a random phase of the step — an O(Δt) error in the impulse. In the first step of
@@ -58,12 +67,18 @@ def normal_force(law_id, law, delta, delta_rate, reduced_mass, dt):
     kn = law[P_KN]
     if law_id == NORMAL_SPRING:
         return kn * delta
-    zeta = law[P_ZETA]
-    gamma = 2.0 * zeta * math.sqrt(reduced_mass * kn) if zeta >= 0.0 else law[P_GAMMA]
     if delta_rate > 0.0 and delta < delta_rate * dt:
         gamma *= delta / (delta_rate * dt) + 0.5
     f = kn * delta + gamma * delta_rate
     return f if f > 0.0 else 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def normal_force(law_id, law, delta, delta_rate, reduced_mass, dt):
+    """F_n ≥ 0 [force] for overlap ``delta`` [length], its rate [length/time] and the
+    reduced mass [mass] (see :func:`normal_force_damped`)."""
+    return normal_force_damped(law_id, law, delta, delta_rate,
+                               damping_coefficient(law, reduced_mass), dt)
 
 
 @nb.njit(cache=True, inline="always")
