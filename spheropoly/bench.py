@@ -104,7 +104,9 @@ def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, ski
         "wall_seconds": wall,
         "particle_steps_per_second": sim.timings["particle_steps"] / sim.timings["kernel_seconds"],
         "last_quarter_particle_steps_per_second": late_rate,
-        "skin": sim.skin,
+        # pair gap [length]: one fixed value, or the per-grain rule's smallest–largest
+        "skin": (f"{sim.skin_rule[0]:.3g}" if sim.skin_rule[0] == sim.skin_rule[1]
+                 else f"{sim.skin_rule[0]:.3g}–{sim.skin_rule[1]:.3g}"),
         "list_rebuilds": int(sim.counts[2]),
         "contacts_per_grain": 2.0 * sim.contact_count() / n,
         "kinetic_over_dropped": (e1["kinetic"] + e1["rotational"]) / dropped,
@@ -120,7 +122,7 @@ def format_table(rows):
         lines.append(
             f"| {r['shape']} | {r['grains']} | {r['vertices_per_grain']:.0f} | {r['threads']} | "
             f"{r['dt']:.3g} | {r['steps']} | {r['particle_steps_per_second']:.3g} | "
-            f"{r['last_quarter_particle_steps_per_second']:.3g} | {r['skin']:.3g} | "
+            f"{r['last_quarter_particle_steps_per_second']:.3g} | {r['skin']} | "
             f"{r['list_rebuilds']} | {r['contacts_per_grain']:.2f} | "
             f"{r['kinetic_over_dropped']:.2g} | {r['energy_residual']:.2g} |")
     return "\n".join(lines)

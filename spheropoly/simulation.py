@@ -43,6 +43,13 @@ def _vec2(name, value):
     return v
 
 
+# the per-grain skin rule (see kernels.broadphase): a grain's half-skin covers its travel over
+# this many steps at its speed at the build, between the base skin and this factor times it.
+# Cows dropped from the benchmark lattice (2000, 8 time units): docs/benchmarks.md
+SKIN_HORIZON_STEPS = 40
+SKIN_MAX_FACTOR = 4.0
+
+
 class Simulation:
     """A 2D DEM simulation of spheropolygon grains and fixed walls.
 
@@ -55,9 +62,13 @@ class Simulation:
       integrator: ``"verlet"`` (default), ``"gear5"`` or ``"euler"`` (semi-implicit).
       domain: ((x_min, y_min), (x_max, y_max)) [length]; a grain leaving it stops the run.
         Default: the box around grains and walls, padded by its own size.
-      skin: Verlet skin [length]; default 0.1 × the mean equivalent diameter for shapes of up
-        to 8 vertices, and 0.4 × the mean sweep radius (between 0.01 and 0.1 diameters) for
-        shapes with more (cows), whose candidate features grow with the cut-off.
+      skin: Verlet skin [length], one fixed gap for every pair. Default (``None``): each
+        grain's own, set at each list build from its speed — enough for
+        ``SKIN_HORIZON_STEPS`` steps of travel, at least the base skin and at most
+        ``SKIN_MAX_FACTOR`` times it (base: 0.1 × the mean equivalent diameter for shapes of up
+        to 8 vertices, and 0.4 × the mean sweep radius, between 0.01 and 0.1 diameters, for
+        shapes with more (cows), whose candidate features grow with the cut-off). The skin
+        changes how often lists are rebuilt, never the trajectory.
       max_overlap_fraction: stop when an overlap exceeds this fraction of the smaller sweep
         radius of the pair (beyond it the cores nearly touch and contacts can be lost).
       chunk: steps per kernel call (the Python loop checks and reports between chunks).
@@ -222,16 +233,23 @@ class Simulation:
         self._check_dt(m_min)
         diam = math.sqrt(4 * float(np.mean(self.packed.areas[shape_of])) / math.pi)
         if self._skin_request is not None:
-            self.skin = float(self._skin_request)
+            base = float(self._skin_request)
         elif self.packed.max_vertices <= 8:
-            self.skin = 0.1 * diam  # few candidates per pair: rebuilds are what costs
+            base = 0.1 * diam  # few candidates per pair: rebuilds are what costs
         else:
             # many vertices: candidates grow with the vertex–edge cut-off r_i + r_j + skin, so
             # keep the skin a fraction of the sweep radius (rebuilds are cheap with the edge
             # grids). Settled pile of 2000 cows, r = 0.05 d: skin 0.05/0.035/0.025/0.018 d
             # gave 1.6/2.1/2.5/2.8e6 particle-steps/s (docs/benchmarks.md)
             mean_r = float(np.mean(self.packed.radii[shape_of]))
-            self.skin = max(0.01 * diam, min(0.1 * diam, 0.4 * mean_r))
+            base = max(0.01 * diam, min(0.1 * diam, 0.4 * mean_r))
+        if self._skin_request is not None:  # one gap for all: (smallest, largest, horizon)
+            self.skin_rule = np.array([base, base, 0.0])
+        else:
+            self.skin_rule = np.array([base, SKIN_MAX_FACTOR * base,
+                                       SKIN_HORIZON_STEPS * self.dt])
+        self.skin = float(self.skin_rule[1])  # the largest pair gap: cells and edge grids
+        self.g_skin = np.full(n, 0.5 * base)
         self._build_domain()
         self.rotate = not (self.packed.max_vertices == 1 and self.model.tangential == "none"
                            and self.wall_model.tangential == "none")
@@ -380,7 +398,8 @@ class Simulation:
             self.edge_inv_len2, self.wall_a,
             self.wall_b, self.wall_r, self.walls, self.wall_on, m.params(), w.params(), m.normal_id,
             m.tangential_id,
-            self.max_overlap_fraction, self.gear, coef, self.domain, self.skin, self.cell_head,
+            self.max_overlap_fraction, self.gear, coef, self.domain, self.skin_rule, self.g_skin,
+            self.cell_head,
             self.cell_next, self.pair_i, self.pair_j, self.pair_kind, self.f_start, self.f_side,
             self.f_v, self.f_e, self.f_key, self.f_spring, self.old_key, self.old_spring,
             self.counts, self.g_pstart, self.g_plist, self.pos_ref, self.ang_ref, self.scratch,
@@ -570,7 +589,10 @@ class Simulation:
             "tangential_law": self.model.tangential,
             "integrator": self.integrator,
             "dt": self.dt,
-            "skin": self.skin,
+            "skin": self.skin,  # the largest pair gap
+            "skin_rule": "fixed" if self.skin_rule[2] == 0.0 else (
+                f"per grain: {SKIN_HORIZON_STEPS} steps of travel, "
+                f"{self.skin_rule[0]:.3g}–{self.skin_rule[1]:.3g}"),
             "threads": numba.get_num_threads(),
         }
 

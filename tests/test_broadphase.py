@@ -81,15 +81,25 @@ def test_refresh_does_not_advance_tangential_springs():
 def test_trajectory_does_not_depend_on_the_skin():
     """The skin only decides how many candidates are listed and how often lists are rebuilt:
     every contact within reach is in the lists whatever the skin, and a listed feature that is
-    not in contact adds exactly zero. Two skins 3× apart (≈ 3× the rebuilds) must give
-    bitwise the same trajectory; a contact missed by a stale list would show here."""
+    not in contact adds exactly zero. Two fixed skins 3× apart (≈ 3× the rebuilds) and the
+    default per-grain skins (each pair's gap h_i + h_j, wide for falling grains, narrow in
+    the pile) must give bitwise the same trajectory; a contact missed by a stale list — a
+    wrong gap or a wrong rebuild trigger — would show here."""
     runs = []
-    for skin in (0.045, 0.015):
+    for skin in (0.045, 0.015, None):
         sim = settle_scene("cow", n=60, width=10.0, seed=5, skin=skin)
-        sim.run(until=2.5)
+        spread = 1.0
+        for t in np.linspace(0.25, 2.5, 10):
+            sim.run(until=t)
+            spread = max(spread, sim.g_skin.max() / sim.g_skin.min())
         runs.append((sim.positions.copy(), sim.angles.copy(), int(sim.counts[2]),
-                     sim.contact_count()))
+                     sim.contact_count(), spread))
     assert runs[0][3] > 20  # a pile with contacts, not a free fall
     assert runs[1][2] > 2 * runs[0][2]  # the small skin rebuilt far more often
-    assert np.array_equal(runs[0][0], runs[1][0])
-    assert np.array_equal(runs[0][1], runs[1][1])
+    assert runs[0][4] == runs[1][4] == 1.0  # a fixed skin is one gap for all
+    assert runs[2][4] > 3.0  # per grain: falling grains had far wider skins than resting ones
+    # the per-grain skins start from the base skin (≈ 0.02 here) yet rebuild less than 0.015
+    assert runs[2][2] < runs[1][2]
+    for other in runs[1:]:
+        assert np.array_equal(runs[0][0], other[0])
+        assert np.array_equal(runs[0][1], other[1])

@@ -1,8 +1,12 @@
 """Broadphase: cell lists, grain-level Verlet pairs and vertex–edge level feature lists.
 
-Rebuilt (in parallel, into a deterministic order) whenever the two largest vertex
-displacements since the last build sum to more than the skin: no pair of bodies can then have
-closed the skin, so between builds every contact that can form is already in the lists.
+Every grain carries its own half-skin h_i, set at each build from its speed (a falling grain
+gets a wide one, a grain at rest in a pile a narrow one); pair (i, j) is listed, with its
+features, up to a gap of h_i + h_j, and a grain–wall pair up to 2 h_i. The lists are rebuilt
+(in parallel, into a deterministic order) as soon as some pair may have closed its gap: with
+the slack σ_i = h_i − (displacement of grain i since the build), when the two smallest
+slacks sum to less than zero, or one grain moved more than 2 h_i. Between builds every
+contact that can form is already in the lists, whatever the skins.
 Cost: O(N) for the cell list, and per close pair O(n_i + n_j + close features): vertices are
 first filtered against the other body's bounding circle, then look up the other body's edge
 grid, so the cost grows about linearly with vertices per grain.
@@ -202,7 +206,7 @@ def _segments_meet_box(a, b, lo, hi):
 @nb.njit(cache=True)
 def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff, wv, s_cnt,
                  s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
-                 cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
+                 cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
                  cap_p, cap_f, vbuf, ebuf, partners, grid_meta, grid_start, grid_cells,
                  grid_edges):
     """Pairs (i, j > i) and walls of grain i with their features, in key order.
@@ -210,7 +214,7 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
     With ``write`` false only counts; with ``write`` true fills the lists from the given
     offsets, writing nothing at or beyond index ``cap_p`` (pairs) / ``cap_f`` (features).
     Returns the true (pairs, features) of grain i, written or not: a caller compares them
-    with the room it gave.
+    with the room it gave. ``g_skin``: each grain's half-skin [length].
     """
     ncx = cell_head.shape[0]
     ncy = cell_head.shape[1]
@@ -219,6 +223,7 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
     yi = pos[i, 1]
     ri = s_rad[si]
     bi = s_bound[si]
+    hi = g_skin[i]
     cx = min(ncx - 1, int((xi - xmin) / cell))
     cy = min(ncy - 1, int((yi - ymin) / cell))
     m = 0
@@ -228,7 +233,7 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
             while j >= 0:
                 if j > i:
                     sj = shape_of[j]
-                    reach = bi + s_bound[sj] + skin  # squared: libm's hypot is a call
+                    reach = bi + s_bound[sj] + hi + g_skin[j]  # squared: hypot is a call
                     if (pos[j, 0] - xi) ** 2 + (pos[j, 1] - yi) ** 2 < reach * reach:
                         partners[m] = j
                         m += 1
@@ -265,6 +270,7 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
             nf += 1
             np_ += 1
             continue
+        skin = hi + g_skin[j]  # this pair's gap
         cj = math.cos(ang[j]) if s_cnt[sj] >= 3 else 1.0
         sn_j = math.sin(ang[j]) if s_cnt[sj] >= 3 else 0.0
         nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
@@ -279,6 +285,7 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
                                nf, cap, vbuf, ebuf, si, ci, sn_i, grid_meta, grid_start,
                                grid_cells, grid_edges)
         np_ += 1
+    skin = 2.0 * hi  # a wall does not move: the whole gap is the grain's
     for w in range(wall_a.shape[0]):
         if not wall_on[w]:
             continue
@@ -308,8 +315,8 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
 
 
 @nb.njit(cache=True, parallel=True)
-def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r,
-            wall_on, domain, skin, cell_head, cell_next,
+def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a,
+            wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
             old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, scratch,
             g_count, staging, grid_meta, grid_start, grid_cells, grid_edges):
@@ -327,6 +334,11 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
     offsets, rows 2–3 each grain's counts (kept for the next build), rows 4–5 slot offsets,
     row 6 the previous feature offsets.
     ``domain`` = (xmin, ymin, xmax, ymax, cell size) [length].
+    ``skin_rule`` = (smallest pair skin, largest pair skin [length], horizon [time]): each
+    grain's half-skin, written to ``g_skin``, is its speed (|v| + |ω|(b − r): the fastest
+    any of its points can move) times the horizon, kept within half those bounds; equal
+    bounds give one fixed skin. The cell size must cover twice the bounding radius plus the
+    largest pair skin.
     """
     t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key = staging
     n = pos.shape[0]
@@ -335,6 +347,16 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
     cell = domain[4]
     ncx = cell_head.shape[0]
     ncy = cell_head.shape[1]
+    h_lo = 0.5 * skin_rule[0]
+    h_hi = 0.5 * skin_rule[1]
+    horizon = skin_rule[2]
+    for i in nb.prange(n):
+        # a grain that may travel far before the next build gets a gap to match: the
+        # rebuild interval is then set by the horizon, not by the fastest grain of the scene
+        s = shape_of[i]
+        speed = (math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
+                 + abs(omg[i]) * (s_bound[s] - s_rad[s]))
+        g_skin[i] = min(h_hi, max(h_lo, speed * horizon))
     for cx in range(ncx):
         for cy in range(ncy):
             cell_head[cx, cy] = -1
@@ -371,14 +393,14 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
             np_i, nf_i = _grain_lists(
                 i, True, g_count[4, i], g_count[5, i], pos, ang, active, shape_of, gvoff, wv,
                 s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
-                cell_head, cell_next, skin, t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key,
+                cell_head, cell_next, g_skin, t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key,
                 g_count[4, i + 1], g_count[5, i + 1], scratch[t, :maxv],
                 scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:], grid_meta, grid_start,
                 grid_cells, grid_edges)
         else:
             np_i, nf_i = _grain_lists(
                 i, False, 0, 0, pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
-                wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, skin,
+                wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, g_skin,
                 pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, 0, 0,
                 scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:],
                 grid_meta, grid_start, grid_cells, grid_edges)
@@ -424,7 +446,7 @@ def rebuild(pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a
             _grain_lists(
                 i, True, g_count[0, i], g_count[1, i], pos, ang, active, shape_of, gvoff, wv,
                 s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
-                cell_head, cell_next, skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
+                cell_head, cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
                 f_e, f_key, max_pairs, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv],
                 scratch[t, 2 * maxv:], grid_meta, grid_start, grid_cells, grid_edges)
     f_start[np_] = nf

@@ -4,8 +4,9 @@ One step, in order:
   1. per grain (parallel): integrator's pre-force update (Verlet: half kick + drift; Euler:
      kick + drift; Gear: predict), world vertices, displacement since the last list build,
      crossing of the exit line, domain check;
-  2. serial: record exit events in grain order, rebuild lists if the two largest vertex
-     displacements since the last build sum to more than the skin, stop on a flagged grain;
+  2. serial: record exit events in grain order, rebuild lists if some pair may have closed
+     its gap (the two smallest slacks h_i − displacement_i sum below zero, or a grain moved
+     more than the 2 h_i of its wall pairs; see kernels.broadphase), stop on a flagged grain;
   3. per pair (parallel): contact forces into the pair's own row (no atomics);
   4. per grain (parallel): sum its pairs' rows in list order (deterministic for any thread
      count), acceleration, integrator's post-force update (Verlet: half kick; Gear: correct),
@@ -99,7 +100,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             wall_on,
             law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction,
             gear, gear_coef,
-            domain, skin, cell_head, cell_next,
+            domain, skin_rule, g_skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
             old_key, old_spring, counts, g_pstart, g_plist, pos_ref, ang_ref, scratch, g_count,
             staging,
@@ -117,6 +118,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     so far, elastic energy now, stop value] [energy, energy, -]; ``diag`` receives
     (grain, other, pair, step) of a
     stop and ``ledger[2]`` its value (overlap ratio or needed list size).
+    ``skin_rule``, ``g_skin``: the half-skin rule and each grain's half-skin of the current
+    lists (see kernels.broadphase.rebuild) [length, length, time], [length].
     """
     n = pos.shape[0]
     gx = gravity[0]
@@ -131,9 +134,9 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
         # ---- 1. pre-force update -------------------------------------------------------
         # the rebuild decision and the exit count are reductions of this same loop: every
         # parallel region costs a thread wake-up (~2.5 µs), a sizeable share of a disk step
-        half_skin = 0.5 * skin
-        moved = 0
-        top = 0.0
+        moved = 0  # grains beyond their half-skin
+        beyond = 0  # grains beyond their whole skin (the gap to a wall)
+        low = math.inf  # the smallest slack h_i − displacement_i
         crossings = 0
         if not (first and (compute_only or resume)):
             for g in nb.prange(n):
@@ -180,9 +183,12 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 g_disp[g] = (math.sqrt((pos[g, 0] - pos_ref[g, 0]) ** 2
                                        + (pos[g, 1] - pos_ref[g, 1]) ** 2)
                              + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
-                if g_disp[g] > half_skin:
+                slack = g_skin[g] - g_disp[g]
+                if slack < 0.0:
                     moved += 1
-                top = max(top, g_disp[g])
+                    if slack < -g_skin[g]:
+                        beyond += 1
+                low = min(low, slack)
                 if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
                     g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
                     crossings += 1
@@ -219,16 +225,19 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                         ev_vel[b, 0] = vx
                         ev_vel[b, 1] = vy
                         b -= 1
-            # A pair's features stay valid while the two bodies' displacements sum to at
-            # most the skin: rebuild when the two largest do, not when any one passes half
-            # the skin — a single rattler or falling grain no longer halves the interval.
-            need_rebuild = moved >= 2 or (first and resume)
+            # Pair (i, j)'s features stay valid while the two displacements sum to at most
+            # its gap h_i + h_j, i.e. while the slacks sum to ≥ 0: rebuild when the two
+            # smallest do not, not when any one grain passes its half-skin — a single
+            # rattler or falling grain no longer halves the interval.
+            need_rebuild = moved >= 2 or beyond > 0 or (first and resume)
             if moved == 1 and not need_rebuild:
-                second = 0.0
+                second = math.inf
                 for g in nb.prange(n):
-                    if g_disp[g] < top:
-                        second = max(second, g_disp[g])
-                need_rebuild = top + second > skin
+                    if active[g]:
+                        slack = g_skin[g] - g_disp[g]
+                        if slack > low:
+                            second = min(second, slack)
+                need_rebuild = low + second < 0.0
         else:
             for g in nb.prange(n):
                 if active[g]:
@@ -240,8 +249,9 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 old_key[f] = f_key[f]
                 old_spring[f] = f_spring[f]
             code, np_, nf, culprit = rebuild(
-                pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b,
-                wall_r, wall_on, domain, skin, cell_head, cell_next, pair_i, pair_j, pair_kind,
+                pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a,
+                wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next, pair_i,
+                pair_j, pair_kind,
                 f_start,
                 f_side, f_v, f_e, f_key, f_spring, old_key, old_spring, nf_old, g_pstart,
                 g_plist, pos_ref, ang_ref, scratch, g_count, staging, grid_meta, grid_start,
