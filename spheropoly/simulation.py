@@ -360,6 +360,7 @@ class Simulation:
         self.f_v = np.zeros(features, dtype=np.int16)  # vertices per shape < 2¹⁰ (the keys)
         self.f_e = np.zeros(features, dtype=np.int16)
         self.f_key = np.zeros(features, dtype=np.int64)
+        self.f_gap = np.zeros(features)  # gap at the last build [length] (kernels.contact)
         self.f_spring = np.zeros(features)
         self.old_key = np.zeros(features, dtype=np.int64)
         self.old_spring = np.zeros(features)
@@ -373,7 +374,8 @@ class Simulation:
         self.staging = (np.zeros(pairs, dtype=np.int32), np.zeros(pairs, dtype=np.int32),
                         np.zeros(pairs, dtype=np.int8), np.zeros(pairs, dtype=np.int64),
                         np.zeros(features, dtype=np.int8), np.zeros(features, dtype=np.int16),
-                        np.zeros(features, dtype=np.int16), np.zeros(features, dtype=np.int64))
+                        np.zeros(features, dtype=np.int16), np.zeros(features, dtype=np.int64),
+                        np.zeros(features))
 
     def _alloc_events(self, cap):
         old = getattr(self, "ev_count", np.zeros(1, dtype=np.int64))[0]
@@ -401,7 +403,8 @@ class Simulation:
             self.max_overlap_fraction, self.gear, coef, self.domain, self.skin_rule, self.g_skin,
             self.cell_head,
             self.cell_next, self.pair_i, self.pair_j, self.pair_kind, self.f_start, self.f_side,
-            self.f_v, self.f_e, self.f_key, self.f_spring, self.old_key, self.old_spring,
+            self.f_v, self.f_e, self.f_key, self.f_gap, self.f_spring, self.old_key,
+            self.old_spring,
             self.counts, self.g_pstart, self.g_plist, self.pos_ref, self.ang_ref, self.scratch,
             self.g_count, self.staging, *self.edge_grid,
             self.pair_out, self.g_flag, self.g_disp, self.g_cross, exit_y,

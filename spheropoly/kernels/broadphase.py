@@ -69,7 +69,7 @@ def _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b):
 @nb.njit(cache=True)
 def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off, other_n, other_r,
                   other_x, other_y, other_reach, owner_x, owner_y, owner_reach, wv, wall_a,
-                  wall_b, skin, f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf, other_s,
+                  wall_b, skin, f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, other_s,
                   other_cos, other_sin, grid_meta, grid_start, grid_cells, grid_edges):
     """Append candidate (vertex of owner, edge of other) features; returns the new count.
 
@@ -77,9 +77,15 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
     other body, each remaining vertex is taken into that body's frame and looks up the edges
     listed in its cell of the shape's edge grid (built with the largest cut-off): the cost is
     about linear in vertices, not vertices × edges.
+
+    ``f_gap`` receives each feature's gap now, distance − (r_owner + r_other), less a margin
+    of 1e-9 of that reach for rounding [length]: the force kernel skips the feature while the
+    two bodies have moved less than its gap since this build (see kernels.contact).
     """
-    cut = owner_r + other_r + skin
+    reach = owner_r + other_r
+    cut = reach + skin
     cut2 = cut * cut
+    reach_safe = reach * (1.0 + 1e-9)
     reach2 = (other_reach + owner_r + skin) ** 2
     use_grid = other_n >= 3 and not (kind == KIND_WALL and side == 0)
     nv = 0
@@ -143,6 +149,7 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
                     f_v[nf] = v
                     f_e[nf] = e
                     f_key[nf] = feature_key(i, jkey, side, v, e)
+                    f_gap[nf] = math.sqrt(d2) - reach_safe
                 nf += 1
     return nf
 
@@ -207,7 +214,7 @@ def _segments_meet_box(a, b, lo, hi):
 def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff, wv, s_cnt,
                  s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
                  cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
-                 cap_p, cap_f, vbuf, ebuf, partners, grid_meta, grid_start, grid_cells,
+                 f_gap, cap_p, cap_f, vbuf, ebuf, partners, grid_meta, grid_start, grid_cells,
                  grid_edges):
     """Pairs (i, j > i) and walls of grain i with their features, in key order.
 
@@ -267,6 +274,7 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
                 f_v[nf] = 0
                 f_e[nf] = -1
                 f_key[nf] = feature_key(i, j, 0, 0, -1)
+                f_gap[nf] = -math.inf  # the disk path tests its one feature directly
             nf += 1
             np_ += 1
             continue
@@ -275,14 +283,14 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
         sn_j = math.sin(ang[j]) if s_cnt[sj] >= 3 else 0.0
         nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
                            s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
-                           bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, nf, cap,
+                           bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, f_gap, nf, cap,
                            vbuf, ebuf, sj, cj, sn_j, grid_meta, grid_start, grid_cells,
                            grid_edges)
         if s_cnt[si] >= 2:  # vertices of j on edges of i
             nf = _add_features(i, j, j, KIND_GRAIN, 1, gvoff[j], s_cnt[sj], s_rad[sj],
                                gvoff[i], s_cnt[si], ri, xi, yi, bi, pos[j, 0], pos[j, 1],
                                s_bound[sj], wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key,
-                               nf, cap, vbuf, ebuf, si, ci, sn_i, grid_meta, grid_start,
+                               f_gap, nf, cap, vbuf, ebuf, si, ci, sn_i, grid_meta, grid_start,
                                grid_cells, grid_edges)
         np_ += 1
     skin = 2.0 * hi  # a wall does not move: the whole gap is the grain's
@@ -300,7 +308,7 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
             f_start[pair_base + np_] = nf
         nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 0, gvoff[i], s_cnt[si], ri, 0, 2,
                            wall_r[w], 0.0, 0.0, 0.0, xi, yi, bi, wv, wall_a, wall_b, skin,
-                           f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf, 0, 1.0, 0.0,
+                           f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, 0, 1.0, 0.0,
                            grid_meta, grid_start, grid_cells, grid_edges)
         if s_cnt[si] >= 2:  # wall end points on edges of i
             wx = 0.5 * (wall_a[w, 0] + wall_b[w, 0])
@@ -308,7 +316,7 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
             half = 0.5 * math.hypot(wall_b[w, 0] - wall_a[w, 0], wall_b[w, 1] - wall_a[w, 1])
             nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 1, 0, 2, wall_r[w], gvoff[i],
                                s_cnt[si], ri, xi, yi, bi, wx, wy, half, wv, wall_a, wall_b,
-                               skin, f_side, f_v, f_e, f_key, nf, cap, vbuf, ebuf, si, ci,
+                               skin, f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, si, ci,
                                sn_i, grid_meta, grid_start, grid_cells, grid_edges)
         np_ += 1
     return np_, nf - f_base
@@ -317,14 +325,14 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
 @nb.njit(cache=True, parallel=True)
 def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a,
             wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next,
-            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
-            old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, scratch,
+            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring,
+            old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, g_disp, scratch,
             g_count, staging, grid_meta, grid_start, grid_cells, grid_edges):
     """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
 
     The features are generated once: each grain writes its pairs and features into its own
     slot of the ``staging`` lists (tuple: pair i, j, kind, first feature, feature side,
-    vertex, edge, key), a slot sized from that grain's counts at the previous build plus a
+    vertex, edge, key, gap), a slot sized from that grain's counts at the previous build plus a
     margin; a parallel copy then packs the slots in grain order. The few grains that
     outgrew their slot are generated again straight into place. The lists come out the same,
     in the same (key) order, as a serial build, for any thread count. Inactive grains
@@ -340,7 +348,7 @@ def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bou
     bounds give one fixed skin. The cell size must cover twice the bounding radius plus the
     largest pair skin.
     """
-    t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key = staging
+    t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key, t_gap = staging
     n = pos.shape[0]
     xmin = domain[0]
     ymin = domain[1]
@@ -394,14 +402,14 @@ def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bou
                 i, True, g_count[4, i], g_count[5, i], pos, ang, active, shape_of, gvoff, wv,
                 s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
                 cell_head, cell_next, g_skin, t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key,
-                g_count[4, i + 1], g_count[5, i + 1], scratch[t, :maxv],
+                t_gap, g_count[4, i + 1], g_count[5, i + 1], scratch[t, :maxv],
                 scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:], grid_meta, grid_start,
                 grid_cells, grid_edges)
         else:
             np_i, nf_i = _grain_lists(
                 i, False, 0, 0, pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
                 wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, g_skin,
-                pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, 0, 0,
+                pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, 0, 0,
                 scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:],
                 grid_meta, grid_start, grid_cells, grid_edges)
         g_count[2, i] = np_i
@@ -441,13 +449,14 @@ def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bou
                 f_v[h0 + a] = t_v[f0 + a]
                 f_e[h0 + a] = t_e[f0 + a]
                 f_key[h0 + a] = t_key[f0 + a]
+                f_gap[h0 + a] = t_gap[f0 + a]
         else:
             t = nb.get_thread_id()
             _grain_lists(
                 i, True, g_count[0, i], g_count[1, i], pos, ang, active, shape_of, gvoff, wv,
                 s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
                 cell_head, cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
-                f_e, f_key, max_pairs, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv],
+                f_e, f_key, f_gap, max_pairs, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv],
                 scratch[t, 2 * maxv:], grid_meta, grid_start, grid_cells, grid_edges)
     f_start[np_] = nf
     # carry tangential springs over by key. Both lists are sorted and a grain's features
@@ -462,7 +471,10 @@ def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bou
                 key = f_key[f]
                 while a < a_end and old_key[a] < key:
                     a += 1
-                f_spring[f] = old_spring[a] if (a < a_end and old_key[a] == key) else 0.0
+                # a feature apart now has no spring (the force kernel would zero it in this
+                # step, and it may skip the feature from now on)
+                f_spring[f] = old_spring[a] if (a < a_end and old_key[a] == key
+                                                and f_gap[f] <= 0.0) else 0.0
     else:
         for f in nb.prange(nf):
             key = f_key[f]
@@ -474,7 +486,8 @@ def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bou
                     lo = mid + 1
                 else:
                     hi = mid
-            f_spring[f] = old_spring[lo] if (lo < n_old and old_key[lo] == key) else 0.0
+            f_spring[f] = old_spring[lo] if (lo < n_old and old_key[lo] == key
+                                             and f_gap[f] <= 0.0) else 0.0
     # per-grain CSR of pairs (entry p ≥ 0: grain is i of pair p; −p−1: grain is j)
     for g in range(n + 1):
         g_pstart[g] = 0
@@ -497,4 +510,5 @@ def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bou
         pos_ref[g, 0] = pos[g, 0]
         pos_ref[g, 1] = pos[g, 1]
         ang_ref[g] = ang[g]
+        g_disp[g] = 0.0  # the largest displacement since this build, kept by the step loop
     return OK, np_, nf, -1

@@ -190,10 +190,9 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, norma
 
 
 @nb.njit(cache=True, inline="always")
-def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_spring,
-                pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_off, s_cnt, s_rad, s_convex,
-                e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, dt,
-                max_overlap_fraction, out):
+def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, f_spring,
+                pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
+                s_convex, e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
     """Sum the contact forces of pair ``p`` into ``out[p]``.
 
     ``out[p]`` = (F_x on i, F_y on i, torque on i, torque on j, energy dissipated this step,
@@ -202,11 +201,19 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
     ``e_inv2``: 1/|E|² of each packed core edge [1/length²] (saves a division per feature).
     ``walls``: float64 ``[W, 5]`` rows (x_a, y_a, x_b, y_b, radius) [length]: one array, not
     three, because CPython passes a call of more than 30 arguments as ``*args``, which numba
-    cannot inline (and a tuple of arrays costs reference counting on every pair).
+    cannot inline (and a tuple of arrays costs reference counting on every pair); for the same
+    reason ``consts`` = (Δt of the laws [time], max_overlap_fraction [-]).
+    ``f_gap``: each feature's gap at the last list build [length]; ``g_disp``: the largest
+    displacement of any point of each grain since that build [length]. The distance from a
+    vertex to a segment changes by at most the two bodies' displacements, so a feature whose
+    gap exceeds them is still apart: it is skipped without touching its geometry (its spring
+    was zeroed at the build). In a settled pile that is most features.
     """
     i = pair_i[p]
     j = pair_j[p]
     kind = pair_kind[p]
+    dt = consts[0]
+    max_overlap_fraction = consts[1]
     if kind == KIND_GRAIN and s_cnt[shape_of[i]] == 1 and s_cnt[shape_of[j]] == 1:
         _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, inv_mass, s_rad[shape_of[i]],
                    s_rad[shape_of[j]], law_gg, normal_id, tangential_id, dt,
@@ -234,6 +241,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
         eoffj = s_off[sj]
         inv_m = inv_mass[i] + inv_mass[j]
         law = law_gg
+        budget = g_disp[i] + g_disp[j]
     else:
         xj = 0.0
         yj = 0.0
@@ -246,6 +254,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
         eoffj = 0
         inv_m = inv_mass[i]
         law = law_gw
+        budget = g_disp[i]  # a wall does not move
     small = min(ri, rj) if rj > 0.0 else ri
     allowed = max_overlap_fraction * small
     fxi = 0.0
@@ -264,6 +273,8 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_sprin
     eoffi = s_off[si]
     reach2 = (ri + rj) * (ri + rj)
     for f in range(f_start[p], f_start[p + 1]):
+        if f_gap[f] > budget:  # still apart: no geometry needed
+            continue
         side = f_side[f]
         v = f_v[f]
         e = f_e[f]

@@ -101,7 +101,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction,
             gear, gear_coef,
             domain, skin_rule, g_skin, cell_head, cell_next,
-            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_spring,
+            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring,
             old_key, old_spring, counts, g_pstart, g_plist, pos_ref, ang_ref, scratch, g_count,
             staging,
             grid_meta, grid_start, grid_cells, grid_edges,
@@ -130,6 +130,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     steps = 0 if compute_only else n_steps
     first = True
     done = 0
+    consts = np.empty(2)  # (Δt of the laws, max_overlap_fraction) for the force kernel
+    consts[1] = max_overlap_fraction
     while (first and compute_only) or done < steps:
         # ---- 1. pre-force update -------------------------------------------------------
         # the rebuild decision and the exit count are reductions of this same loop: every
@@ -180,9 +182,13 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                         omg[g] = gear[g, 1, 2] / dt
                 _world_vertices(g, pos, ang, shape_of, gvoff, sv, s_off, s_cnt, wv)
                 s = shape_of[g]
-                g_disp[g] = (math.sqrt((pos[g, 0] - pos_ref[g, 0]) ** 2
-                                       + (pos[g, 1] - pos_ref[g, 1]) ** 2)
-                             + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
+                # the largest displacement of any point of the grain since the last build
+                # (kept as a running maximum: the force kernel's skip of far features needs a
+                # bound that never shrinks between builds)
+                disp = (math.sqrt((pos[g, 0] - pos_ref[g, 0]) ** 2
+                                  + (pos[g, 1] - pos_ref[g, 1]) ** 2)
+                        + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
+                g_disp[g] = max(g_disp[g], disp)
                 slack = g_skin[g] - g_disp[g]
                 if slack < 0.0:
                     moved += 1
@@ -251,12 +257,9 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             code, np_, nf, culprit = rebuild(
                 pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a,
                 wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next, pair_i,
-                pair_j, pair_kind,
-                f_start,
-                f_side, f_v, f_e, f_key, f_spring, old_key, old_spring, nf_old, g_pstart,
-                g_plist, pos_ref, ang_ref, scratch, g_count, staging, grid_meta, grid_start,
-                grid_cells,
-                grid_edges)
+                pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring, old_key,
+                old_spring, nf_old, g_pstart, g_plist, pos_ref, ang_ref, g_disp, scratch, g_count,
+                staging, grid_meta, grid_start, grid_cells, grid_edges)
             if code != REBUILD_OK:
                 diag[0] = culprit
                 diag[1] = np_
@@ -272,14 +275,14 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
         n_pairs = counts[0]
         # forces of the current state without a step: Δt = 0 for the laws, so that tangential
         # springs are not advanced (ξ += v_t Δt) by a mere recomputation (refresh, first build)
-        dt_laws = 0.0 if (first and compute_only) else dt
+        consts[0] = 0.0 if (first and compute_only) else dt
         lost = 0.0
         elastic = 0.0
         for p in nb.prange(n_pairs):
-            pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_spring,
-                        pos, vel, omg, inv_mass, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
-                        s_convex, e_inv2, walls, law_gg, law_gw, normal_id,
-                        tangential_id, dt_laws, max_overlap_fraction, pair_out)
+            pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap,
+                        f_spring, pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off,
+                        s_cnt, s_rad, s_convex, e_inv2, walls, law_gg, law_gw, normal_id,
+                        tangential_id, consts, pair_out)
             lost += pair_out[p, 4]  # the ledger only: its summation order may vary
             elastic += pair_out[p, 5]
         # ---- 4. accelerations and post-force update -------------------------------------
@@ -333,7 +336,6 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 flagged += 1
             elif worst > 1.0:
                 g_flag[g] = OVERLAP
-                g_disp[g] = worst
                 flagged += 1
         # ---- 5. stop on trouble; energy ledger ------------------------------------------
         for g in range(n if flagged > 0 else 0):
@@ -342,7 +344,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 diag[3] = done
                 code = g_flag[g]
                 if code == OVERLAP:
-                    ledger[2] = g_disp[g]
+                    ledger[2] = _sum_pairs(g, g_pstart, g_plist, pair_out)[3]
                     # the partner with the deepest overlap, for the message
                     best = 0.0
                     for k in range(g_pstart[g], g_pstart[g + 1]):
