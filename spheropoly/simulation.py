@@ -98,6 +98,9 @@ class Simulation:
         self._skin_request = skin
         self.max_overlap_fraction = float(max_overlap_fraction)
         self.chunk = int(chunk)
+        # the force kernel skips features still apart by their gap at the last build; False
+        # evaluates every listed feature (same trajectory, bitwise: a check, not an option)
+        self.skip_far_features = True
         self.time = 0.0
         self.step_count = 0
         self._shapes = []  # unique shapes, by identity
@@ -400,8 +403,8 @@ class Simulation:
             self.edge_inv_len2, self.wall_a,
             self.wall_b, self.wall_r, self.walls, self.wall_on, m.params(), w.params(), m.normal_id,
             m.tangential_id,
-            self.max_overlap_fraction, self.gear, coef, self.domain, self.skin_rule, self.g_skin,
-            self.cell_head,
+            self.max_overlap_fraction, self.skip_far_features, self.gear, coef, self.domain,
+            self.skin_rule, self.g_skin, self.cell_head,
             self.cell_next, self.pair_i, self.pair_j, self.pair_kind, self.f_start, self.f_side,
             self.f_v, self.f_e, self.f_key, self.f_gap, self.f_spring, self.old_key,
             self.old_spring,

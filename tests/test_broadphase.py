@@ -103,3 +103,26 @@ def test_trajectory_does_not_depend_on_the_skin():
     for other in runs[1:]:
         assert np.array_equal(runs[0][0], other[0])
         assert np.array_equal(runs[0][1], other[1])
+
+
+def test_skipping_far_features_changes_nothing():
+    """The force kernel skips a feature whose gap at the last build exceeds the two bodies'
+    largest displacements since then (it cannot have closed). Exact, so the run with the
+    skip must equal, bitwise, the run that evaluates every listed feature — a skip of a
+    feature that did touch, or a stale spring left on a skipped one, would show here."""
+    runs = []
+    for skip in (True, False):
+        sim = settle_scene("cow", n=60, width=10.0, seed=5)
+        sim.skip_far_features = skip
+        sim.run(until=2.5)
+        n_pairs, n_feat = int(sim.counts[0]), int(sim.counts[1])
+        pair_of = np.repeat(np.arange(n_pairs), np.diff(sim.f_start[:n_pairs + 1]))
+        i, j = sim.pair_i[pair_of], sim.pair_j[pair_of]
+        budget = sim.g_disp[i] + np.where(sim.pair_kind[pair_of] == 0, sim.g_disp[j], 0.0)
+        skipped = int((sim.f_gap[:n_feat] > budget).sum())
+        runs.append((sim.positions.copy(), sim.angles.copy(), sim.f_spring[:n_feat].copy(),
+                     skipped / n_feat, sim.contact_count()))
+    assert runs[0][4] > 20  # a pile with contacts
+    assert runs[0][3] > 0.5  # most listed features are being skipped in the pile
+    for a, b in zip(runs[0][:3], runs[1][:3]):
+        assert np.array_equal(a, b)

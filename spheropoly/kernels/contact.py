@@ -202,7 +202,8 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
     ``walls``: float64 ``[W, 5]`` rows (x_a, y_a, x_b, y_b, radius) [length]: one array, not
     three, because CPython passes a call of more than 30 arguments as ``*args``, which numba
     cannot inline (and a tuple of arrays costs reference counting on every pair); for the same
-    reason ``consts`` = (Δt of the laws [time], max_overlap_fraction [-]).
+    reason ``consts`` = (Δt of the laws [time], max_overlap_fraction [-], slack added to the
+    displacement budget below [length]: 0, or ∞ to skip nothing).
     ``f_gap``: each feature's gap at the last list build [length]; ``g_disp``: the largest
     displacement of any point of each grain since that build [length]. The distance from a
     vertex to a segment changes by at most the two bodies' displacements, so a feature whose
@@ -241,7 +242,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
         eoffj = s_off[sj]
         inv_m = inv_mass[i] + inv_mass[j]
         law = law_gg
-        budget = g_disp[i] + g_disp[j]
+        budget = g_disp[i] + g_disp[j] + consts[2]
     else:
         xj = 0.0
         yj = 0.0
@@ -254,7 +255,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
         eoffj = 0
         inv_m = inv_mass[i]
         law = law_gw
-        budget = g_disp[i]  # a wall does not move
+        budget = g_disp[i] + consts[2]  # a wall does not move
     small = min(ri, rj) if rj > 0.0 else ri
     allowed = max_overlap_fraction * small
     fxi = 0.0

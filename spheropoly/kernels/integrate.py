@@ -98,7 +98,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             pos, ang, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff, wv,
             sv, s_off, s_cnt, s_rad, s_bound, s_convex, e_inv2, wall_a, wall_b, wall_r, walls,
             wall_on,
-            law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction,
+            law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction, skip_far,
             gear, gear_coef,
             domain, skin_rule, g_skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring,
@@ -118,6 +118,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     so far, elastic energy now, stop value] [energy, energy, -]; ``diag`` receives
     (grain, other, pair, step) of a
     stop and ``ledger[2]`` its value (overlap ratio or needed list size).
+    ``skip_far``: let the force kernel skip features still apart by their gap (the default;
+    False is for checking that skipping changes nothing).
     ``skin_rule``, ``g_skin``: the half-skin rule and each grain's half-skin of the current
     lists (see kernels.broadphase.rebuild) [length, length, time], [length].
     """
@@ -130,8 +132,11 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     steps = 0 if compute_only else n_steps
     first = True
     done = 0
-    consts = np.empty(2)  # (Δt of the laws, max_overlap_fraction) for the force kernel
+    # for the force kernel: Δt of the laws, max_overlap_fraction, and a slack added to every
+    # pair's displacement budget — infinite turns the skip of far features off (a check)
+    consts = np.empty(3)
     consts[1] = max_overlap_fraction
+    consts[2] = 0.0 if skip_far else math.inf
     while (first and compute_only) or done < steps:
         # ---- 1. pre-force update -------------------------------------------------------
         # the rebuild decision and the exit count are reductions of this same loop: every
