@@ -208,6 +208,8 @@ class Simulation:
         self.vel = np.array(self._init["vel"], dtype=float).reshape(n, 2)
         self.omg = np.array(self._init["omg"], dtype=float)
         self.acc = np.zeros((n, 2))
+        # each grain's frame (cos θ, sin θ, θ), turned step by step (kernels.integrate)
+        self.g_rot = np.column_stack([np.cos(self.ang), np.sin(self.ang), self.ang])
         self.alp = np.zeros(n)
         self.inv_mass = 1.0 / self.mass
         self.inv_inertia = 1.0 / self.inertia
@@ -395,7 +397,7 @@ class Simulation:
         coef = K.GEAR_COEF_DAMPED if m.velocity_dependent else K.GEAR_COEF
         return K.advance(
             steps, INTEGRATORS[self.integrator], self.dt, self.gravity, self.rotate,
-            1 if compute_only else (2 if resume else 0), self.time, self.pos, self.ang,
+            1 if compute_only else (2 if resume else 0), self.time, self.pos, self.ang, self.g_rot,
             self.vel, self.omg, self.acc,
             self.alp, self.inv_mass, self.inv_inertia, self.active, self.shape_of, self.gvoff,
             self.wv, self.packed.vertices, self.packed.offsets, self.packed.counts,

@@ -189,3 +189,24 @@ def test_same_input_same_trajectory_bitwise_for_any_thread_count():
     for other in runs[1:]:
         for a, b in zip(runs[0], other):
             assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("omega", [3.0, -250.0, 500.0])
+def test_turned_frame_follows_the_angle(omega):
+    """The vertices are made from a frame turned step by step (no sincos per step, Taylor
+    cos/sin of Δθ plus renormalisation; turns of 0.03 rad or more exact: the last case).
+    After 20 000 steps of free
+    spin its vertices must match the shape at the integrated angle to ~1e-13 of its size
+    — the rounding of θ itself — and the frame must stay of unit length."""
+    sim = sp.Simulation(model=sp.ContactModel(normal="spring", tangential="none", kn=1e4),
+                        gravity=(0.0, 0.0), dt=1e-4)
+    shape = sp.shapes.regular_polygon(5, 0.2, 0.5)  # round: 0.05 rad per step is allowed
+    sim.add_grain(shape, (0.0, 0.0), angle=0.3, omega=omega)
+    sim.run(steps=20_000)
+    theta = sim.angles[0]
+    assert theta == pytest.approx(0.3 + omega * 2.0, rel=1e-12)
+    c, s = math.cos(theta), math.sin(theta)
+    body = sim.packed.vertices[:shape.n_vertices]
+    expected = sim.positions[0] + body @ np.array([[c, s], [-s, c]])
+    assert np.abs(sim.wv[:shape.n_vertices] - expected).max() < 1e-12
+    assert abs(math.hypot(*sim.g_rot[0, :2]) - 1.0) < 1e-14

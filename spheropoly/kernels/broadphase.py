@@ -211,7 +211,7 @@ def _segments_meet_box(a, b, lo, hi):
 
 
 @nb.njit(cache=True)
-def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff, wv, s_cnt,
+def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvoff, wv, s_cnt,
                  s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
                  cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
                  f_gap, cap_p, cap_f, vbuf, ebuf, partners, grid_meta, grid_start, grid_cells,
@@ -256,9 +256,10 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
     cap_pairs = cap_p if write else 0
     nf = f_base
     np_ = 0
-    # the body-frame rotation is needed only to look up a polygon's edge grid
-    ci = math.cos(ang[i]) if s_cnt[si] >= 3 else 1.0
-    sn_i = math.sin(ang[i]) if s_cnt[si] >= 3 else 0.0
+    # the body-frame rotation (the one the world vertices were made with) is needed only to
+    # look up a polygon's edge grid
+    ci = g_rot[i, 0] if s_cnt[si] >= 3 else 1.0
+    sn_i = g_rot[i, 1] if s_cnt[si] >= 3 else 0.0
     for a in range(m):
         j = partners[a]
         sj = shape_of[j]
@@ -279,8 +280,8 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
             np_ += 1
             continue
         skin = hi + g_skin[j]  # this pair's gap
-        cj = math.cos(ang[j]) if s_cnt[sj] >= 3 else 1.0
-        sn_j = math.sin(ang[j]) if s_cnt[sj] >= 3 else 0.0
+        cj = g_rot[j, 0] if s_cnt[sj] >= 3 else 1.0
+        sn_j = g_rot[j, 1] if s_cnt[sj] >= 3 else 0.0
         nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
                            s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
                            bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, f_gap, nf, cap,
@@ -323,8 +324,8 @@ def _grain_lists(i, write, pair_base, f_base, pos, ang, active, shape_of, gvoff,
 
 
 @nb.njit(cache=True, parallel=True)
-def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a,
-            wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next,
+def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
+            wall_a, wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring,
             old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, g_disp, scratch,
             g_count, staging, grid_meta, grid_start, grid_cells, grid_edges):
@@ -399,7 +400,7 @@ def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bou
         t = nb.get_thread_id()
         if staged:
             np_i, nf_i = _grain_lists(
-                i, True, g_count[4, i], g_count[5, i], pos, ang, active, shape_of, gvoff, wv,
+                i, True, g_count[4, i], g_count[5, i], pos, g_rot, active, shape_of, gvoff, wv,
                 s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
                 cell_head, cell_next, g_skin, t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key,
                 t_gap, g_count[4, i + 1], g_count[5, i + 1], scratch[t, :maxv],
@@ -407,7 +408,7 @@ def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bou
                 grid_cells, grid_edges)
         else:
             np_i, nf_i = _grain_lists(
-                i, False, 0, 0, pos, ang, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
+                i, False, 0, 0, pos, g_rot, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
                 wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, g_skin,
                 pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, 0, 0,
                 scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:],
@@ -453,7 +454,7 @@ def rebuild(pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bou
         else:
             t = nb.get_thread_id()
             _grain_lists(
-                i, True, g_count[0, i], g_count[1, i], pos, ang, active, shape_of, gvoff, wv,
+                i, True, g_count[0, i], g_count[1, i], pos, g_rot, active, shape_of, gvoff, wv,
                 s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
                 cell_head, cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
                 f_e, f_key, f_gap, max_pairs, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv],

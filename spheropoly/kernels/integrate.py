@@ -50,14 +50,47 @@ GEAR_COEF_DAMPED = np.array([3.0 / 20.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 
 
 
 @nb.njit(cache=True, inline="always")
-def _world_vertices(g, pos, ang, shape_of, gvoff, sv, s_off, s_cnt, wv):
+def _rotation(g, ang, g_rot, exact):
+    """(cos θ, sin θ) of grain g, kept in ``g_rot[g]`` = (cos, sin, θ it belongs to).
+
+    Per step the frame is turned by the rotation since, Δθ = θ − θ_last: for |Δθ| < 0.03 rad
+    with cos Δθ and sin Δθ from their Taylor series (remainders below 2e-17), then brought
+    back to unit length by one Newton step — no libm sincos, which was a third of the
+    per-grain work of a hexagon. Whatever changes θ (an integrator, a user), the frame follows
+    it; larger turns and ``exact`` take cos θ and sin θ directly. Rounding moves the frame off
+    θ by ~1e-16 rad per step, below the rounding of θ itself (ulp(θ) ≥ 1e-16 for |θ| ≥ 1).
+    """
+    d = ang[g] - g_rot[g, 2]
+    if exact or abs(d) >= 0.03:
+        c = math.cos(ang[g])
+        s = math.sin(ang[g])
+    elif d != 0.0:
+        d2 = d * d
+        cd = 1.0 - 0.5 * d2 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0))
+        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+        c0 = g_rot[g, 0]
+        s0 = g_rot[g, 1]
+        c = c0 * cd - s0 * sd
+        s = s0 * cd + c0 * sd
+        k = 1.5 - 0.5 * (c * c + s * s)  # 1/√(c² + s²) to O((c² + s² − 1)²)
+        c *= k
+        s *= k
+    else:
+        return g_rot[g, 0], g_rot[g, 1]
+    g_rot[g, 0] = c
+    g_rot[g, 1] = s
+    g_rot[g, 2] = ang[g]
+    return c, s
+
+
+@nb.njit(cache=True, inline="always")
+def _world_vertices(g, pos, ang, g_rot, exact, shape_of, gvoff, sv, s_off, s_cnt, wv):
     s = shape_of[g]
     if s_cnt[s] == 1:  # a disk: its one vertex is its centre, no trigonometry
         wv[gvoff[g], 0] = pos[g, 0]
         wv[gvoff[g], 1] = pos[g, 1]
         return
-    c = math.cos(ang[g])
-    sn = math.sin(ang[g])
+    c, sn = _rotation(g, ang, g_rot, exact)
     x = pos[g, 0]
     y = pos[g, 1]
     base = s_off[s]
@@ -95,7 +128,8 @@ def _sum_pairs(g, g_pstart, g_plist, pair_out):
 
 @nb.njit(cache=True, parallel=True)
 def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
-            pos, ang, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff, wv,
+            pos, ang, g_rot, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff,
+            wv,
             sv, s_off, s_cnt, s_rad, s_bound, s_convex, e_inv2, wall_a, wall_b, wall_r, walls,
             wall_on,
             law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction, skip_far,
@@ -118,6 +152,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     so far, elastic energy now, stop value] [energy, energy, -]; ``diag`` receives
     (grain, other, pair, step) of a
     stop and ``ledger[2]`` its value (overlap ratio or needed list size).
+    ``g_rot``: each grain's frame (cos θ, sin θ, θ), see :func:`_rotation`.
     ``skip_far``: let the force kernel skip features still apart by their gap (the default;
     False is for checking that skipping changes nothing).
     ``skin_rule``, ``g_skin``: the half-skin rule and each grain's half-skin of the current
@@ -185,7 +220,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                     if rotate:
                         ang[g] = gear[g, 0, 2]
                         omg[g] = gear[g, 1, 2] / dt
-                _world_vertices(g, pos, ang, shape_of, gvoff, sv, s_off, s_cnt, wv)
+                _world_vertices(g, pos, ang, g_rot, False, shape_of, gvoff, sv, s_off, s_cnt, wv)
                 s = shape_of[g]
                 # the largest displacement of any point of the grain since the last build
                 # (kept as a running maximum: the force kernel's skip of far features needs a
@@ -251,8 +286,9 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 need_rebuild = low + second < 0.0
         else:
             for g in nb.prange(n):
-                if active[g]:
-                    _world_vertices(g, pos, ang, shape_of, gvoff, sv, s_off, s_cnt, wv)
+                if active[g]:  # the scene changed: frames straight from the angles
+                    _world_vertices(g, pos, ang, g_rot, True, shape_of, gvoff, sv, s_off, s_cnt,
+                                    wv)
             need_rebuild = True
         if need_rebuild:
             nf_old = counts[1]
@@ -260,11 +296,11 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 old_key[f] = f_key[f]
                 old_spring[f] = f_spring[f]
             code, np_, nf, culprit = rebuild(
-                pos, ang, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a,
-                wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next, pair_i,
-                pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring, old_key,
-                old_spring, nf_old, g_pstart, g_plist, pos_ref, ang_ref, g_disp, scratch, g_count,
-                staging, grid_meta, grid_start, grid_cells, grid_edges)
+                pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
+                wall_a, wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next,
+                pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring,
+                old_key, old_spring, nf_old, g_pstart, g_plist, pos_ref, ang_ref, g_disp, scratch,
+                g_count, staging, grid_meta, grid_start, grid_cells, grid_edges)
             if code != REBUILD_OK:
                 diag[0] = culprit
                 diag[1] = np_
