@@ -114,15 +114,38 @@ def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, ski
     }
 
 
+def summarize_runs(runs):
+    """The median run of repeated identical runs (by particle-steps/s), with the range of the
+    rates over all of them: ``runs``, ``rate_min``, ``rate_max``, ``last_quarter_min/max``."""
+    order = sorted(runs, key=lambda r: r["particle_steps_per_second"])
+    r = dict(order[len(order) // 2])
+    rates = [x["particle_steps_per_second"] for x in runs]
+    late = [x["last_quarter_particle_steps_per_second"] for x in runs]
+    r.update(runs=len(runs), rate_min=min(rates), rate_max=max(rates),
+             last_quarter_min=min(late), last_quarter_max=max(late))
+    return r
+
+
+LATE = "last_quarter_particle_steps_per_second"
+
+
+def _rate(r, key, lo, hi):
+    if r.get("runs", 1) == 1:
+        return f"{r[key]:.3g}"
+    return f"{r[key]:.3g} ({r[lo]:.3g}–{r[hi]:.3g})"
+
+
 def format_table(rows):
-    head = ("| shape | grains | vertices | threads | Δt | steps | particle-steps/s | "
+    head = ("| shape | grains | vertices | threads | Δt | steps | runs | particle-steps/s | "
             "last quarter | skin | rebuilds | contacts/grain | KE/ΔE_pot | energy residual |")
-    lines = [head, "|" + "---|" * 13]
+    lines = [head, "|" + "---|" * 14]
     for r in rows:
         lines.append(
             f"| {r['shape']} | {r['grains']} | {r['vertices_per_grain']:.0f} | {r['threads']} | "
-            f"{r['dt']:.3g} | {r['steps']} | {r['particle_steps_per_second']:.3g} | "
-            f"{r['last_quarter_particle_steps_per_second']:.3g} | {r['skin']} | "
+            f"{r['dt']:.3g} | {r['steps']} | {r.get('runs', 1)} | "
+            f"{_rate(r, 'particle_steps_per_second', 'rate_min', 'rate_max')} | "
+            f"{_rate(r, LATE, 'last_quarter_min', 'last_quarter_max')} | "
+            f"{r['skin']} | "
             f"{r['list_rebuilds']} | {r['contacts_per_grain']:.2f} | "
             f"{r['kinetic_over_dropped']:.2g} | {r['energy_residual']:.2g} |")
     return "\n".join(lines)

@@ -118,7 +118,7 @@ def _cmd_silo(args):
 
 
 def _cmd_bench(args):
-    from .bench import SHAPES, format_table, run_benchmark
+    from .bench import SHAPES, format_table, run_benchmark, summarize_runs
 
     kinds = args.shape or list(SHAPES)
     rows = []
@@ -129,8 +129,13 @@ def _cmd_bench(args):
         if args.skin is not None and not args.skin > 0:
             raise ConfigError(f"--skin {args.skin}: the Verlet skin must be a positive length "
                               "(in grain diameters)")
-        r = run_benchmark(kind, n=args.grains, duration=args.duration, threads=args.threads,
-                          skin=args.skin)
+        if args.repeat < 1:
+            raise ConfigError(f"--repeat {args.repeat}: need at least one run")
+        runs = []
+        for _ in range(args.repeat):  # the same run again: a shared host's speed drifts
+            runs.append(run_benchmark(kind, n=args.grains, duration=args.duration,
+                                      threads=args.threads, skin=args.skin))
+        r = summarize_runs(runs)
         rows.append(r)
         print(f"{kind}: {r['particle_steps_per_second']:.3g} particle-steps/s "
               f"(last quarter {r['last_quarter_particle_steps_per_second']:.3g}; "
@@ -173,6 +178,9 @@ def add_commands(sub):
     bench.add_argument("--duration", type=float, default=4.0, help="simulated time")
     bench.add_argument("--threads", type=int, help="numba threads (default: all cores)")
     bench.add_argument("--skin", type=float,
-                       help="Verlet skin in grain diameters (default: the Simulation's choice)")
+                       help="one fixed Verlet skin for all pairs, in grain diameters (default: "
+                            "per-grain skins set from each grain's speed)")
+    bench.add_argument("--repeat", type=int, default=1,
+                       help="runs per shape; the table gives the median run and the range")
     bench.add_argument("--table", help="also write the markdown table here")
     bench.set_defaults(func=_cmd_bench)

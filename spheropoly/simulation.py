@@ -89,6 +89,10 @@ class Simulation:
                               + ", ".join(INTEGRATORS))
         if not (dt == "auto" or (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0)):
             raise ConfigError(f"Simulation [dt]: must be 'auto' or a time step > 0, got {dt!r}")
+        if skin is not None and not (isinstance(skin, (int, float)) and np.isfinite(skin)
+                                     and skin > 0):
+            raise ConfigError(f"Simulation [skin]: must be None (per-grain skins) or a length "
+                              f"> 0, got {skin!r}")
         self.model = model
         self.wall_model = wall_model
         self.gravity = _vec2("Simulation [gravity]", gravity)

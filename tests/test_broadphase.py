@@ -126,3 +126,17 @@ def test_skipping_far_features_changes_nothing():
     assert runs[0][3] > 0.5  # most listed features are being skipped in the pile
     for a, b in zip(runs[0][:3], runs[1][:3]):
         assert np.array_equal(a, b)
+
+
+def test_bench_summary_is_the_median_run_with_the_range():
+    from spheropoly.bench import format_table, summarize_runs
+
+    base = dict(shape="disk", grains=10, vertices_per_grain=1, threads=2, dt=1e-4, steps=5,
+                skin="0.1", list_rebuilds=3, contacts_per_grain=1.0,
+                kinetic_over_dropped=1e-3, energy_residual=1e-3)
+    runs = [dict(base, particle_steps_per_second=v, last_quarter_particle_steps_per_second=w,
+                 list_rebuilds=k) for k, (v, w) in enumerate([(3e7, 2e7), (1e7, 9e6), (2e7, 1e7)])]
+    r = summarize_runs(runs)
+    assert (r["particle_steps_per_second"], r["list_rebuilds"]) == (2e7, 2)  # the median run
+    assert (r["rate_min"], r["rate_max"], r["last_quarter_min"]) == (1e7, 3e7, 9e6)
+    assert "| 3 | 2e+07 (1e+07–3e+07) | 1e+07 (9e+06–2e+07) |" in format_table([r])

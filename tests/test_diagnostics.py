@@ -91,6 +91,8 @@ def test_bad_model_and_arguments():
         sp.ContactModel(restitution=0.1, kn=1.0)
     with pytest.raises(ConfigError, match=r"\[integrator\]: unknown 'rk4'"):
         sp.Simulation(model=MODEL, integrator="rk4")
+    with pytest.raises(ConfigError, match=r"\[skin\]: must be None .* got -0.1"):
+        sp.Simulation(model=MODEL, skin=-0.1)  # a negative gap would lose contacts
     sim = sp.Simulation(model=MODEL)
     with pytest.raises(ConfigError, match="sweep radius 0"):
         sim.add_grain(sp.shapes.regular_polygon(4, 1.0, 0.0), (0, 0))
