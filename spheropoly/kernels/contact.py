@@ -220,6 +220,20 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
                    s_rad[shape_of[j]], law_gg, normal_id, tangential_id, dt,
                    max_overlap_fraction, out)
         return
+    # a pair whose listed features are all still apart (most pairs of a settled pile that are
+    # not in contact) leaves before its bodies are loaded
+    if kind == KIND_GRAIN:
+        budget = g_disp[i] + g_disp[j] + consts[2]
+    else:
+        budget = g_disp[i] + consts[2]  # a wall does not move
+    f_first = f_start[p]
+    f_end = f_start[p + 1]
+    while f_first < f_end and f_gap[f_first] > budget:
+        f_first += 1
+    if f_first == f_end:
+        for k in range(8):
+            out[p, k] = 0.0
+        return
     xi = pos[i, 0]
     yi = pos[i, 1]
     vxi = vel[i, 0]
@@ -242,7 +256,6 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
         eoffj = s_off[sj]
         inv_m = inv_mass[i] + inv_mass[j]
         law = law_gg
-        budget = g_disp[i] + g_disp[j] + consts[2]
     else:
         xj = 0.0
         yj = 0.0
@@ -255,7 +268,6 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
         eoffj = 0
         inv_m = inv_mass[i]
         law = law_gw
-        budget = g_disp[i] + consts[2]  # a wall does not move
     small = min(ri, rj) if rj > 0.0 else ri
     allowed = max_overlap_fraction * small
     fxi = 0.0
@@ -273,7 +285,7 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
     lean = kind == KIND_GRAIN and ni >= 2 and nj >= 2
     eoffi = s_off[si]
     reach2 = (ri + rj) * (ri + rj)
-    for f in range(f_start[p], f_start[p + 1]):
+    for f in range(f_first, f_end):
         if f_gap[f] > budget:  # still apart: no geometry needed
             continue
         side = f_side[f]

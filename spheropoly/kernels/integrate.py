@@ -55,10 +55,11 @@ def _rotation(g, ang, g_rot, exact):
 
     Per step the frame is turned by the rotation since, Δθ = θ − θ_last: for |Δθ| < 0.03 rad
     with cos Δθ and sin Δθ from their Taylor series (remainders below 2e-17), then brought
-    back to unit length by one Newton step — no libm sincos, which was a third of the
-    per-grain work of a hexagon. Whatever changes θ (an integrator, a user), the frame follows
-    it; larger turns and ``exact`` take cos θ and sin θ directly. Rounding moves the frame off
-    θ by ~1e-16 rad per step, below the rounding of θ itself (ulp(θ) ≥ 1e-16 for |θ| ≥ 1).
+    back to unit length by one Newton step — no libm sincos per grain per step (settled pile
+    of 2000 hexagons: 212 → 197 µs per step). Whatever changes θ (an integrator, a user), the
+    frame follows it; larger turns and ``exact`` take cos θ and sin θ directly. Rounding moves
+    the frame off θ by ~1e-16 rad per step, below the rounding of θ itself (ulp(θ) ≥ 1e-16
+    for |θ| ≥ 1).
     """
     d = ang[g] - g_rot[g, 2]
     if exact or abs(d) >= 0.03:
