@@ -215,3 +215,23 @@ def test_main_job_cli_writes_the_report(tmp_path, capsys):
     assert [r["shape"] for r in rows] == ["disk", "cow"]
     assert all(int(r["grains"]) == 40 for r in rows)
     assert main(argv) == 2  # a second run into the same folder is refused: nothing overwritten
+
+
+def test_skipping_far_features_changes_nothing_at_the_outlet():
+    """Hexagons discharging through a hopper outlet: grains slide past the outlet corners
+    (wall end points acting on grain edges) and the walls. The run that skips features still
+    apart by their gap must give bitwise the exits of the run that evaluates them all."""
+    runs = []
+    for skip in (True, False):
+        hexagon = sp.shapes.regular_polygon(6, 0.45, 0.06)
+        silo = Silo(SiloGeometry(10, 20, 4, hopper_angle=30),
+                    GrainMix([(hexagon, 1.0)], 50, dispersion=0.1), Silo.default_model(),
+                    seed=2)
+        silo.sim.skip_far_features = skip
+        silo.fill()
+        silo.open()
+        silo.sim.run(until=silo.sim.time + 1.5)
+        runs.append((silo.exits()["time"], silo.sim.positions.copy()))
+    assert len(runs[0][0]) > 5  # grains did leave past the corners
+    assert np.array_equal(runs[0][0], runs[1][0])
+    assert np.array_equal(runs[0][1], runs[1][1])
