@@ -71,6 +71,22 @@ def _inside_an_edge_at(wv, off, n, v, px, py, wx, wy):
 
 
 @nb.njit(cache=True, inline="always")
+def _edge_projection(wv, off, n, e, inv_len2, px, py):
+    """Core edge e of a body (its vertices from ``off`` in ``wv``, ``n`` of them): A, B,
+    E = B − A, and the parameter t of P's projection on the edge's line, unclamped
+    [length ×6, -]. ``inv_len2`` = 1/|E|² (precomputed: no division per feature)."""
+    ia = off + e
+    ib = ia + 1 if e + 1 < n else off  # no integer modulo here
+    ax = wv[ia, 0]
+    ay = wv[ia, 1]
+    bx = wv[ib, 0]
+    by = wv[ib, 1]
+    ex = bx - ax
+    ey = by - ay
+    return ax, ay, bx, by, ex, ey, ((px - ax) * ex + (py - ay) * ey) * inv_len2
+
+
+@nb.njit(cache=True, inline="always")
 def _normal_pair(px, py, wx, wy, dist, delta, r_w, xo, yo, vxo, vyo, wo, xt, yt, vxt, vyt,
                  wt, gamma, normal_id, law, dt):
     """Normal force (no friction) of a vertex–vertex overlap between P (owner) and W.
@@ -298,15 +314,8 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
             n_o = nj if side == 0 else ni
             px = wv[own + v, 0]
             py = wv[own + v, 1]
-            ia = oth + e
-            ib = ia + 1 if e + 1 < n_o else oth
-            ax = wv[ia, 0]
-            ay = wv[ia, 1]
-            bx = wv[ib, 0]
-            by = wv[ib, 1]
-            ex = bx - ax
-            ey = by - ay
-            t = ((px - ax) * ex + (py - ay) * ey) * e_inv2[(eoffj if side == 0 else eoffi) + e]
+            ax, ay, bx, by, ex, ey, t = _edge_projection(
+                wv, oth, n_o, e, e_inv2[(eoffj if side == 0 else eoffi) + e], px, py)
             tc = min(1.0, max(0.0, t))
             dx = px - ax - tc * ex
             dy = py - ay - tc * ey
@@ -344,16 +353,9 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
                 ey = by - ay
                 t = ((px - ax) * ex + (py - ay) * ey) * (1.0 / (ex * ex + ey * ey))
             else:
-                off_other = offj if side == 0 else offi
-                ia = off_other + e
-                ib = ia + 1 if e + 1 < n_other else off_other  # no integer modulo here
-                ax = wv[ia, 0]
-                ay = wv[ia, 1]
-                bx = wv[ib, 0]
-                by = wv[ib, 1]
-                ex = bx - ax
-                ey = by - ay
-                t = ((px - ax) * ex + (py - ay) * ey) * e_inv2[(eoffj if side == 0 else eoffi) + e]
+                ax, ay, bx, by, ex, ey, t = _edge_projection(
+                    wv, offj if side == 0 else offi, n_other, e,
+                    e_inv2[(eoffj if side == 0 else eoffi) + e], px, py)
             endpoint = t <= 0.0 or t >= 1.0
             if t <= 0.0:
                 end_x = ax
