@@ -3,8 +3,9 @@
 Notation (one contact): overlap δ ≥ 0 [length], overlap rate δ̇ = −v_rel·N [length/time],
 tangential relative velocity v_t = v_rel·T [length/time], reduced mass m* [mass].
 The scene's law ids are chosen in Python (``spheropoly.simulation``); the kernels call the
-``normal_force`` / ``tangential_force`` dispatchers with an integer id, so no string is ever
-compared in a hot loop and every law is inlined by LLVM.
+``normal_force_damped`` / ``tangential_force`` dispatchers with an integer id (and the pair's
+``damping_coefficient``, computed once per pair), so no string is ever compared in a hot loop
+and every law is inlined by LLVM.
 
 Normal laws (F_n ≥ 0: a contact never pulls):
   N.1 spring–dashpot  F_n = max(0, k_n δ + γ_n δ̇), γ_n given, or γ_n = 2ζ√(m* k_n) from a
@@ -71,14 +72,6 @@ def normal_force_damped(law_id, law, delta, delta_rate, gamma, dt):
         gamma *= delta / (delta_rate * dt) + 0.5
     f = kn * delta + gamma * delta_rate
     return f if f > 0.0 else 0.0
-
-
-@nb.njit(cache=True, inline="always")
-def normal_force(law_id, law, delta, delta_rate, reduced_mass, dt):
-    """F_n ≥ 0 [force] for overlap ``delta`` [length], its rate [length/time] and the
-    reduced mass [mass] (see :func:`normal_force_damped`)."""
-    return normal_force_damped(law_id, law, delta, delta_rate,
-                               damping_coefficient(law, reduced_mass), dt)
 
 
 @nb.njit(cache=True, inline="always")
