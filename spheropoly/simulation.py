@@ -267,12 +267,14 @@ class Simulation:
         keys = self.f_key[:kept].copy() if kept else None
         springs = self.f_spring[:kept].copy() if kept else None
         self._alloc_lists(n)
-        # edge grids for the vertex–edge candidates, with the largest cut-off of the scene
+        # edge grids for the vertex–edge candidates: one with the cut-off of two grains at
+        # the base skin (a pile at rest: fewer edges per cell), one with the largest
         r_max = float(self.packed.radii.max())
         wall_max = float(self.wall_r.max()) if len(self.wall_r) else 0.0
+        reach = r_max + max(r_max, wall_max)
         self.edge_grid = build_edge_grids(self.packed.vertices, self.packed.offsets,
                                           self.packed.counts,
-                                          r_max + max(r_max, wall_max) + self.skin)
+                                          (reach + self.skin_rule[0], reach + self.skin))
         if kept and kept <= len(self.f_key):
             self.f_key[:kept], self.f_spring[:kept], self.counts[1] = keys, springs, kept
         ledger = getattr(self, "ledger", None)

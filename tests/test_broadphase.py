@@ -64,6 +64,55 @@ def test_staged_and_counted_rebuilds_give_the_same_lists():
     assert np.count_nonzero(carried) > 50
 
 
+def _segment_distances(p, a, b):
+    """Distances from points p [k, 2] to segments a→b [m, 2] → [k, m] (plain numpy)."""
+    e = b - a
+    w = p[:, None, :] - a[None, :, :]
+    ll = np.maximum((e * e).sum(axis=1), 1e-300)
+    t = np.clip((w * e[None]).sum(axis=2) / ll[None], 0.0, 1.0)
+    return np.linalg.norm(w - t[..., None] * e[None], axis=2)
+
+
+def test_feature_lists_hold_every_vertex_edge_candidate_within_the_pair_cutoff():
+    """Every (vertex, edge) of a listed grain pair closer than the pair's cut-off
+    r_i + r_j + h_i + h_j is listed, and nothing farther — against all vertex–edge distances
+    by brute force. The search looks up edge grids: one made for the base skin (pairs of
+    grains at rest) and a coarser one for wide skins (grains still falling); cows (nonconvex,
+    many edges) use both here, hexagons the first."""
+    for kind, seed in (("cow", 3), ("hexagon", 4)):
+        sim = settle_scene(kind, n=120, width=14.0, seed=seed)
+        sim.run(until=2.0)  # grains falling onto a pile: narrow and wide skins together
+        sim.refresh()
+        r, off, cnt = sim.packed.radii, sim.gvoff, sim.packed.counts
+        small_margin = sim.edge_grid[0][0, 4]
+        checked = wide = 0
+        for p in range(int(sim.counts[0])):
+            if sim.pair_kind[p] != 0:
+                continue
+            i, j = int(sim.pair_i[p]), int(sim.pair_j[p])
+            si, sj = sim.shape_of[i], sim.shape_of[j]
+            cut = r[si] + r[sj] + sim.g_skin[i] + sim.g_skin[j]
+            wide += cut > small_margin
+            listed = set()
+            for f in range(sim.f_start[p], sim.f_start[p + 1]):
+                listed.add((int(sim.f_side[f]), int(sim.f_v[f]), int(sim.f_e[f])))
+            expected, borderline = set(), set()
+            for side, (own, oth) in enumerate(((i, j), (j, i))):
+                so, st = sim.shape_of[own], sim.shape_of[oth]
+                pv = sim.wv[off[own]:off[own] + cnt[so]]
+                qv = sim.wv[off[oth]:off[oth] + cnt[st]]
+                d = _segment_distances(pv, qv, np.roll(qv, -1, axis=0))
+                for v, e in zip(*np.nonzero(d < cut)):
+                    expected.add((side, int(v), int(e)))
+                for v, e in zip(*np.nonzero(np.abs(d - cut) < 1e-9 * cut)):
+                    borderline.add((side, int(v), int(e)))
+            assert (listed ^ expected) <= borderline, (kind, p, listed ^ expected)
+            checked += len(expected)
+        assert checked > 500, kind
+        if kind == "cow":  # (hexagons have a wider base skin: none widened beyond it here)
+            assert wide > 10  # pairs that used the wide-skin grid
+
+
 def test_refresh_does_not_advance_tangential_springs():
     """Recomputing forces for the current state (refresh, first build) is not a time step:
     ξ ← ξ + v_t Δt must not happen, or every gate opening or reinjection would add Δt of

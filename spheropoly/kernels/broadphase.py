@@ -43,17 +43,31 @@ def feature_key(i, j, side, v, e):
 
 
 @nb.njit(cache=True, inline="always")
-def _point_segment_distance2(px, py, ax, ay, bx, by):
-    """Squared distance from P to segment AB [length²] (compared with squared cut-offs:
-    no square root in the candidate search)."""
+def _point_segment_distance2(px, py, ax, ay, bx, by, cut2):
+    """Squared distance from P to segment AB if it is below ``cut2``, else ∞ [length²].
+
+    Squared, against a squared cut-off: no square root in the candidate search; and no
+    division for a candidate that fails (most of them): P projects inside the segment when
+    0 < (P − A)·E < |E|², and then the test d² = ((P − A) × E)²/|E|² < cut² is made as
+    ((P − A) × E)² < cut²|E|².
+    """
     ex = bx - ax
     ey = by - ay
+    wx = px - ax
+    wy = py - ay
+    dot = wx * ex + wy * ey
+    if dot <= 0.0:  # A is the closest point (also for a zero-length edge)
+        d2 = wx * wx + wy * wy
+        return d2 if d2 < cut2 else math.inf
     ll = ex * ex + ey * ey
-    t = ((px - ax) * ex + (py - ay) * ey) / ll if ll > 0.0 else 0.0
-    t = min(1.0, max(0.0, t))
-    dx = px - (ax + t * ex)
-    dy = py - (ay + t * ey)
-    return dx * dx + dy * dy
+    if dot >= ll:  # B is
+        dx = px - bx
+        dy = py - by
+        d2 = dx * dx + dy * dy
+        return d2 if d2 < cut2 else math.inf
+    cross = wx * ey - wy * ex
+    cc = cross * cross
+    return cc / ll if cc < cut2 * ll else math.inf
 
 
 @nb.njit(cache=True, inline="always")
@@ -75,7 +89,7 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
 
     Owner vertices are first filtered against the other body's bounding circle. For a polygon
     other body, each remaining vertex is taken into that body's frame and looks up the edges
-    listed in its cell of the shape's edge grid (built with the largest cut-off): the cost is
+    listed in its cell of the shape's edge grid (see build_edge_grids): the cost is
     about linear in vertices, not vertices × edges.
 
     ``f_gap`` receives each feature's gap now, distance − (r_owner + r_other), less a margin
@@ -88,12 +102,21 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
     reach_safe = reach * (1.0 + 1e-9)
     reach2 = (other_reach + owner_r + skin) ** 2
     use_grid = other_n >= 3 and not (kind == KIND_WALL and side == 0)
+    # the grid of the smaller margin if it covers this cut-off, else the larger one; beyond
+    # both (not made by Simulation) every edge is a candidate
+    gs = other_s
+    all_edges = False
+    if use_grid and cut > grid_meta[gs, 4]:
+        gs = other_s + grid_start.shape[0] // 2
+        if cut > grid_meta[gs, 4]:
+            use_grid = False
+            all_edges = True
     nv = 0
     for v in range(owner_n):
         px, py = _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b)
         if kind == KIND_WALL and side == 0:
             d2 = _point_segment_distance2(px, py, wall_a[j, 0], wall_a[j, 1], wall_b[j, 0],
-                                          wall_b[j, 1])
+                                          wall_b[j, 1], cut2)
             if d2 < cut2:
                 vbuf[nv] = v
                 nv += 1
@@ -103,7 +126,11 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
     if nv == 0:
         return nf
     ne = 0
-    if not use_grid:  # a disk (its centre, e = −1), a pill (one edge) or a wall
+    if all_edges:
+        for e in range(other_n):
+            ebuf[e] = e
+        ne = other_n
+    elif not use_grid:  # a disk (its centre, e = −1), a pill (one edge) or a wall
         n_edges = 1 if (kind == KIND_WALL and side == 0) else other_n - 1
         if n_edges == 0:
             ebuf[0] = -1
@@ -111,7 +138,7 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
         else:
             ebuf[0] = 0
             ne = 1
-    inv_cell = 1.0 / grid_meta[other_s, 2] if use_grid else 0.0
+    inv_cell = 1.0 / grid_meta[gs, 2] if use_grid else 0.0
     for a in range(nv):
         v = vbuf[a]
         px, py = _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b)
@@ -123,12 +150,12 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
             dy = py - other_y
             bx = other_cos * dx + other_sin * dy
             by = -other_sin * dx + other_cos * dy
-            g = int(grid_meta[other_s, 3])
-            cx = int(math.floor((bx - grid_meta[other_s, 0]) * inv_cell))
-            cy = int(math.floor((by - grid_meta[other_s, 1]) * inv_cell))
+            g = int(grid_meta[gs, 3])
+            cx = int(math.floor((bx - grid_meta[gs, 0]) * inv_cell))
+            cy = int(math.floor((by - grid_meta[gs, 1]) * inv_cell))
             if cx < 0 or cy < 0 or cx >= g or cy >= g:
                 continue
-            c = grid_start[other_s] + cx * g + cy
+            c = grid_start[gs] + cx * g + cy
             first = grid_cells[c]
             last = grid_cells[c + 1]
         for b in range(first, last):
@@ -137,12 +164,12 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
                 d2 = (px - other_x) ** 2 + (py - other_y) ** 2
             elif kind == KIND_WALL and side == 0:
                 d2 = _point_segment_distance2(px, py, wall_a[j, 0], wall_a[j, 1], wall_b[j, 0],
-                                              wall_b[j, 1])
+                                              wall_b[j, 1], cut2)
             else:
                 ia = other_off + e
                 ib = ia + 1 if e + 1 < other_n else other_off
                 d2 = _point_segment_distance2(px, py, wv[ia, 0], wv[ia, 1], wv[ib, 0],
-                                              wv[ib, 1])
+                                              wv[ib, 1], cut2)
             if d2 < cut2:
                 if nf < cap:
                     f_side[nf] = side
@@ -154,41 +181,57 @@ def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off
     return nf
 
 
-def build_edge_grids(vertices, offsets, counts, margin):
-    """Per polygon shape, a G×G grid over its core's box (grown by ``margin``) in the body
-    frame, listing for each cell the edges that may lie within ``margin`` of it.
+def build_edge_grids(vertices, offsets, counts, margins):
+    """Per polygon shape and for each of two margins, a G×G grid over its core's box (grown
+    by the margin) in the body frame, listing for each cell the edges that may lie within the
+    margin of it.
+
+    A vertex–edge candidate search with cut-off r_i + r_j + skin uses the grid of the smallest
+    margin that covers it: grains at rest in a pile have the base skin and look up a grid
+    with fewer edges per cell; grains moving fast (a wide skin) use a coarser one.
 
     Args:
       vertices, offsets, counts: the packed shapes (``spheropoly.shapes.PackedShapes``).
-      margin: the largest vertex–edge cut-off r_i + r_j + skin of the scene [length].
+      margins: two vertex–edge cut-offs r_i + r_j + skin [length]: with the smallest pair
+        skin, and the largest cut-off of the scene.
 
     Returns:
-      (meta ``[S, 4]`` = x0, y0, cell size, G; start ``[S]`` first cell of each shape;
-      cells ``[C + 1]`` CSR offsets; edges ``[E]`` edge indices, ascending within a cell).
+      (meta ``[M·S, 5]`` = x0, y0, cell size, G, margin — row k·S + s is shape s with margin
+      k; start ``[M·S]`` first cell of each; cells ``[C + 1]`` CSR offsets; edges ``[E]`` edge
+      indices, ascending within a cell).
     """
-    meta = np.zeros((len(counts), 4))
-    start = np.zeros(len(counts), dtype=np.int64)
+    if len(margins) != 2:
+        raise ValueError(f"build_edge_grids: two margins expected, got {margins!r}")
+    n_shapes = len(counts)
+    meta = np.zeros((len(margins) * n_shapes, 5))
+    start = np.zeros(len(margins) * n_shapes, dtype=np.int64)
     cells = [0]
     edges = []
-    for s, (off, n) in enumerate(zip(offsets, counts)):
-        start[s] = len(cells) - 1
-        if n < 3:
-            meta[s] = (0.0, 0.0, 1.0, 0)
-            continue
-        v = vertices[off:off + n]
-        lo = v.min(axis=0) - margin
-        hi = v.max(axis=0) + margin
-        g = int(min(16, max(1, math.ceil(math.sqrt(n)))))
-        size = float((hi - lo).max()) / g
-        meta[s] = (lo[0], lo[1], size, g)
-        a, b = v, np.roll(v, -1, axis=0)
-        for cx in range(g):
-            for cy in range(g):
-                box_lo = lo + size * np.array([cx, cy]) - margin
-                box_hi = box_lo + size + 2 * margin
-                hit = _segments_meet_box(a, b, box_lo, box_hi)
-                edges.extend(np.flatnonzero(hit).tolist())
-                cells.append(len(edges))
+    for k, margin in enumerate(margins):
+        for s, (off, n) in enumerate(zip(offsets, counts)):
+            row = k * n_shapes + s
+            start[row] = len(cells) - 1
+            if n < 3:
+                meta[row] = (0.0, 0.0, 1.0, 0, margin)
+                continue
+            v = vertices[off:off + n]
+            lo = v.min(axis=0) - margin
+            hi = v.max(axis=0) + margin
+            # about √n cells a side, or cells as small as the margin if that is finer (a
+            # cell lists the edges within the margin of it: a cell much larger than the
+            # margin lists most edges of a hexagon); at most 16
+            extent = float((hi - lo).max())
+            g = int(min(16, max(1, math.ceil(math.sqrt(n)), math.ceil(extent / margin))))
+            size = extent / g
+            meta[row] = (lo[0], lo[1], size, g, margin)
+            a, b = v, np.roll(v, -1, axis=0)
+            for cx in range(g):
+                for cy in range(g):
+                    box_lo = lo + size * np.array([cx, cy]) - margin
+                    box_hi = box_lo + size + 2 * margin
+                    hit = _segments_meet_box(a, b, box_lo, box_hi)
+                    edges.extend(np.flatnonzero(hit).tolist())
+                    cells.append(len(edges))
     return (meta, start, np.array(cells, dtype=np.int64),
             np.array(edges if edges else [0], dtype=np.int64))
 
@@ -298,9 +341,8 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
     for w in range(wall_a.shape[0]):
         if not wall_on[w]:
             continue
-        d2 = _point_segment_distance2(xi, yi, wall_a[w, 0], wall_a[w, 1], wall_b[w, 0],
-                                      wall_b[w, 1])
-        if d2 >= (bi + wall_r[w] + skin) ** 2:
+        if _point_segment_distance2(xi, yi, wall_a[w, 0], wall_a[w, 1], wall_b[w, 0],
+                                    wall_b[w, 1], (bi + wall_r[w] + skin) ** 2) == math.inf:
             continue
         if pair_base + np_ < cap_pairs:
             pair_i[pair_base + np_] = i

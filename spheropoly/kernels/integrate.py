@@ -49,6 +49,14 @@ GEAR_COEF = np.array([3.0 / 16.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.
 GEAR_COEF_DAMPED = np.array([3.0 / 20.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
 
 
+# 1/k! for the Taylor series of cos and sin in _rotation
+_INV_FACT3 = 1.0 / 6.0
+_INV_FACT4 = 1.0 / 24.0
+_INV_FACT5 = 1.0 / 120.0
+_INV_FACT6 = 1.0 / 720.0
+_INV_FACT7 = 1.0 / 5040.0
+
+
 @nb.njit(cache=True, inline="always")
 def _rotation(g, ang, g_rot, exact):
     """(cos θ, sin θ) of grain g, kept in ``g_rot[g]`` = (cos, sin, θ it belongs to).
@@ -67,8 +75,10 @@ def _rotation(g, ang, g_rot, exact):
         s = math.sin(ang[g])
     elif d != 0.0:
         d2 = d * d
-        cd = 1.0 - 0.5 * d2 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0))
-        sd = d * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)))
+        # Horner with the reciprocal factorials as constants: LLVM keeps a division by 12.0
+        # a division (it is not exact), five of them per grain per step
+        cd = 1.0 - d2 * (0.5 - d2 * (_INV_FACT4 - d2 * _INV_FACT6))
+        sd = d * (1.0 - d2 * (_INV_FACT3 - d2 * (_INV_FACT5 - d2 * _INV_FACT7)))
         c0 = g_rot[g, 0]
         s0 = g_rot[g, 1]
         c = c0 * cd - s0 * sd
@@ -180,6 +190,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
         moved = 0  # grains beyond their half-skin
         beyond = 0  # grains beyond their whole skin (the gap to a wall)
         low = math.inf  # the smallest slack h_i − displacement_i
+        low_ok = math.inf  # the smallest slack that is not negative
         crossings = 0
         if not (first and (compute_only or resume)):
             for g in nb.prange(n):
@@ -236,6 +247,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                     if slack < -g_skin[g]:
                         beyond += 1
                 low = min(low, slack)
+                low_ok = min(low_ok, slack if slack >= 0.0 else math.inf)
                 if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
                     g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
                     crossings += 1
@@ -276,15 +288,11 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             # its gap h_i + h_j, i.e. while the slacks sum to ≥ 0: rebuild when the two
             # smallest do not, not when any one grain passes its half-skin — a single
             # rattler or falling grain no longer halves the interval.
-            need_rebuild = moved >= 2 or beyond > 0 or (first and resume)
-            if moved == 1 and not need_rebuild:
-                second = math.inf
-                for g in nb.prange(n):
-                    if active[g]:
-                        slack = g_skin[g] - g_disp[g]
-                        if slack > low:
-                            second = min(second, slack)
-                need_rebuild = low + second < 0.0
+            # With one grain past its half-skin (a rattler in a settled pile, often for
+            # thousands of steps) the second smallest slack is the smallest non-negative one,
+            # a reduction of the same loop: no extra pass over the grains every step.
+            need_rebuild = (moved >= 2 or beyond > 0 or (first and resume)
+                            or (moved == 1 and low + low_ok < 0.0))
         else:
             for g in nb.prange(n):
                 if active[g]:  # the scene changed: frames straight from the angles
