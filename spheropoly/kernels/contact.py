@@ -397,18 +397,16 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
                 continue
         if gamma < 0.0:  # the pair's damping, once, at its first contact
             gamma = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
-        if side == 0:
-            r_own = ri
-            r_oth = rj
-            fx, fy, rx, ry, spring, pw, en, delta = _contact(
-                px, py, qx, qy, r_own, r_oth, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj, wj,
-                gamma, f_spring[f], normal_id, tangential_id, law, dt)
-        else:
-            r_own = rj
-            r_oth = ri
-            fx, fy, rx, ry, spring, pw, en, delta = _contact(
-                px, py, qx, qy, r_own, r_oth, xj, yj, vxj, vyj, wj, xi, yi, vxi, vyi, wi,
-                gamma, f_spring[f], normal_id, tangential_id, law, dt)
+        # the owner's and the other's state by selects: one inlined copy of the contact law,
+        # not one per side (less code, fewer registers spilled in this long loop)
+        s0 = side == 0
+        fx, fy, rx, ry, spring, pw, en, delta = _contact(
+            px, py, qx, qy, ri if s0 else rj, rj if s0 else ri,
+            xi if s0 else xj, yi if s0 else yj, vxi if s0 else vxj, vyi if s0 else vyj,
+            wi if s0 else wj, xj if s0 else xi, yj if s0 else yi, vxj if s0 else vxi,
+            vyj if s0 else vyi, wj if s0 else wi, gamma, f_spring[f], normal_id, tangential_id,
+            law, dt)
+        if not s0:
             fx = -fx  # force on i
             fy = -fy
         f_spring[f] = spring

@@ -120,20 +120,16 @@ def _sum_pairs(g, g_pstart, g_plist, pair_out):
     tq = 0.0
     worst = 0.0
     for k in range(g_pstart[g], g_pstart[g + 1]):
+        # branch-free (whether g is i or j of a pair is a coin flip for the predictor):
+        # x + (−1)·y is x − y exactly, so the sums are bitwise those of the two-branch form
         e = g_plist[k]
-        if e >= 0:
-            fx += pair_out[e, 0]
-            fy += pair_out[e, 1]
-            tq += pair_out[e, 2]
-            w = pair_out[e, 6]
-        else:
-            p = -e - 1
-            fx -= pair_out[p, 0]
-            fy -= pair_out[p, 1]
-            tq += pair_out[p, 3]
-            w = pair_out[p, 6]
-        if w > worst:
-            worst = w
+        as_i = e >= 0
+        p = e if as_i else -e - 1
+        sign = 1.0 if as_i else -1.0
+        fx += sign * pair_out[p, 0]
+        fy += sign * pair_out[p, 1]
+        tq += pair_out[p, 2 if as_i else 3]
+        worst = max(worst, pair_out[p, 6])
     return fx, fy, tq, worst
 
 
