@@ -407,7 +407,7 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
         s = shape_of[i]
         speed = (math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
                  + abs(omg[i]) * (s_bound[s] - s_rad[s]))
-        g_skin[i] = min(h_hi, max(h_lo, speed * horizon))
+        g_skin[i] = min(h_hi, max(h_lo, speed * horizon, g_disp[i]))
     for cx in range(ncx):
         for cy in range(ncy):
             cell_head[cx, cy] = -1
