@@ -93,9 +93,8 @@ def _normal_pair(px, py, wx, wy, dist, delta, r_w, xo, yo, vxo, vyo, wo, xt, yt,
 
     Returns (fx, fy) on the owner, contact point, energy dissipated this step, stored energy.
     """
-    inv_d = 1.0 / dist
-    nx = (px - wx) * inv_d
-    ny = (py - wy) * inv_d
+    nx = (px - wx) / dist
+    ny = (py - wy) / dist
     s = r_w - 0.5 * delta
     rx = wx + nx * s
     ry = wy + ny * s
@@ -123,9 +122,8 @@ def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vy
     if delta <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, delta
     if d > 0.0:
-        inv_d = 1.0 / d  # one division, not two (a division has the latency of ~4 products)
-        nx = dx * inv_d
-        ny = dy * inv_d
+        nx = dx / d
+        ny = dy / d
     else:  # cores touch: no direction; report as a deep overlap, push along x
         nx = 1.0
         ny = 0.0

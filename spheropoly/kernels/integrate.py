@@ -119,17 +119,23 @@ def _sum_pairs(g, g_pstart, g_plist, pair_out):
     fy = 0.0
     tq = 0.0
     worst = 0.0
+    # two branches, not a branch-free form with a sign and a select: measured in one process
+    # on the same trajectory, the branch-free loop made a settled disk step 8 % slower
     for k in range(g_pstart[g], g_pstart[g + 1]):
-        # branch-free (whether g is i or j of a pair is a coin flip for the predictor):
-        # x + (−1)·y is x − y exactly, so the sums are bitwise those of the two-branch form
         e = g_plist[k]
-        as_i = e >= 0
-        p = e if as_i else -e - 1
-        sign = 1.0 if as_i else -1.0
-        fx += sign * pair_out[p, 0]
-        fy += sign * pair_out[p, 1]
-        tq += pair_out[p, 2 if as_i else 3]
-        worst = max(worst, pair_out[p, 6])
+        if e >= 0:
+            fx += pair_out[e, 0]
+            fy += pair_out[e, 1]
+            tq += pair_out[e, 2]
+            w = pair_out[e, 6]
+        else:
+            p = -e - 1
+            fx -= pair_out[p, 0]
+            fy -= pair_out[p, 1]
+            tq += pair_out[p, 3]
+            w = pair_out[p, 6]
+        if w > worst:
+            worst = w
     return fx, fy, tq, worst
 
 
@@ -186,7 +192,6 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
         moved = 0  # grains beyond their half-skin
         beyond = 0  # grains beyond their whole skin (the gap to a wall)
         low = math.inf  # the smallest slack h_i − displacement_i
-        low_ok = math.inf  # the smallest slack that is not negative
         crossings = 0
         if not (first and (compute_only or resume)):
             for g in nb.prange(n):
@@ -243,7 +248,6 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                     if slack < -g_skin[g]:
                         beyond += 1
                 low = min(low, slack)
-                low_ok = min(low_ok, slack if slack >= 0.0 else math.inf)
                 if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
                     g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
                     crossings += 1
@@ -284,11 +288,18 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             # its gap h_i + h_j, i.e. while the slacks sum to ≥ 0: rebuild when the two
             # smallest do not, not when any one grain passes its half-skin — a single
             # rattler or falling grain no longer halves the interval.
-            # With one grain past its half-skin (a rattler in a settled pile, often for
-            # thousands of steps) the second smallest slack is the smallest non-negative one,
-            # a reduction of the same loop: no extra pass over the grains every step.
-            need_rebuild = (moved >= 2 or beyond > 0 or (first and resume)
-                            or (moved == 1 and low + low_ok < 0.0))
+            # With one grain past its half-skin, a second pass finds the second smallest
+            # slack. (Folding it into the loop above as a second reduction was measured: a
+            # settled disk step 11 % slower, hexagons 2–5 %, for a pass that runs only then.)
+            need_rebuild = moved >= 2 or beyond > 0 or (first and resume)
+            if moved == 1 and not need_rebuild:
+                second = math.inf
+                for g in nb.prange(n):
+                    if active[g]:
+                        slack = g_skin[g] - g_disp[g]
+                        if slack > low:
+                            second = min(second, slack)
+                need_rebuild = low + second < 0.0
         else:
             for g in nb.prange(n):
                 if active[g]:  # the scene changed: frames straight from the angles
