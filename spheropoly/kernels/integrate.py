@@ -119,8 +119,6 @@ def _sum_pairs(g, g_pstart, g_plist, pair_out):
     fy = 0.0
     tq = 0.0
     worst = 0.0
-    # two branches, not a branch-free form with a sign and a select: measured in one process
-    # on the same trajectory, the branch-free loop made a settled disk step 8 % slower
     for k in range(g_pstart[g], g_pstart[g + 1]):
         e = g_plist[k]
         if e >= 0:
@@ -289,8 +287,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             # smallest do not, not when any one grain passes its half-skin — a single
             # rattler or falling grain no longer halves the interval.
             # With one grain past its half-skin, a second pass finds the second smallest
-            # slack. (Folding it into the loop above as a second reduction was measured: a
-            # settled disk step 11 % slower, hexagons 2–5 %, for a pass that runs only then.)
+            # slack (a second reduction folded into the loop above was no faster, measured).
             need_rebuild = moved >= 2 or beyond > 0 or (first and resume)
             if moved == 1 and not need_rebuild:
                 second = math.inf
