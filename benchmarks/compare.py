@@ -12,10 +12,10 @@ exact change (one that leaves the trajectory bitwise the same) is then compared 
 same states; the script says whether the final positions agree.
 
 Two copies of one version, run side by side so, differ too: by 4–10 % on a settled disk
-pile (2026-12-15: copies of one commit at places 0–3 gave 1.000, 1.061 in one run; 0.954,
-0.993 in another), we think from where each copy's code and arrays land in memory. So each version runs twice, in mirrored order (A B B A), and the
-ratios are given per copy and as their mean: a difference smaller than the spread of a
-version's two copies is not resolved.
+pile (2026-12-15: two copies of one version gave 1.000 and 1.061 in one run, 0.954 and 0.993
+in another), we think from where each copy's code and arrays land in memory. So each version
+runs twice, in mirrored order (A B B A), and the ratios are given per copy and as their mean:
+a difference smaller than the spread of a version's two copies is not resolved.
 
 Printed per version: the time of the drop and settle to ``--duration`` (kernel loop only; a
 warm-up run compiles first), then the step time of ``--chunks`` chunks of the settled pile:
