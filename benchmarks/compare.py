@@ -51,8 +51,9 @@ def _package_copy(version, label, scratch):
     sha = subprocess.run(["git", "-C", str(REPO), "rev-parse", "--verify", version + "^{commit}"],
                          capture_output=True, text=True)
     if sha.returncode != 0:
-        sys.exit(f"compare: error: {version!r} is not a git revision of {REPO}; give a commit, "
-                 "a branch or '.' for the working tree")
+        print(f"compare: error: version {version!r} is not a git revision of {REPO}; give a "
+              "commit, a branch or '.' for the working tree", file=sys.stderr)
+        sys.exit(2)
     parent = CACHE / sha.stdout.strip()
     if not (parent / label).is_dir():
         tmp = Path(tempfile.mkdtemp(dir=CACHE))  # same file system: the rename below is atomic
@@ -63,6 +64,16 @@ def _package_copy(version, label, scratch):
         (tmp / "spheropoly").rename(parent / label)
         tmp.rmdir()
     return parent
+
+
+def _lap(sims, k):
+    """Advance every simulation by CHUNK steps, in an order rotated by ``k``; their times [s]."""
+    took = np.zeros(len(sims))
+    for a in np.roll(np.arange(len(sims)), k):
+        t0 = time.perf_counter()
+        sims[a].run(steps=CHUNK)
+        took[a] = time.perf_counter() - t0
+    return took
 
 
 def main(argv=None):
@@ -86,28 +97,19 @@ def main(argv=None):
             bench = importlib.import_module(label + ".bench")
             bench.settle_scene(args.shape, n=200).run(steps=20)  # compile or load: not timed
             sims.append(bench.settle_scene(args.shape, n=args.grains))
-        m = len(sims)
-        settle = np.zeros(m)
-        k = 0
+        settle = np.zeros(len(sims))
+        laps = 0
         while sims[0].time < args.duration:
-            for a in np.roll(np.arange(m), k):
-                t0 = time.perf_counter()
-                sims[a].run(steps=CHUNK)
-                settle[a] += time.perf_counter() - t0
-            k += 1
-        settle_steps = k * CHUNK
-        per_step = np.zeros((m, args.chunks))
-        for k in range(args.chunks):
-            for a in np.roll(np.arange(m), k):
-                t0 = time.perf_counter()
-                sims[a].run(steps=CHUNK)
-                per_step[a, k] = (time.perf_counter() - t0) / CHUNK
+            settle += _lap(sims, laps)
+            laps += 1
+        per_step = np.array([_lap(sims, laps + k) for k in range(args.chunks)]).T / CHUNK
+    settle_steps = laps * CHUNK
     print(f"{args.shape}, {args.grains} grains: drop and settle {settle_steps} steps, then "
           f"{args.chunks} × {CHUNK} settled steps; two copies of each version, mirrored order")
     print("| version | place | settle [s] | ratio | settled step [µs] | particle-steps/s | "
           "ratio | same trajectory as the first |")
     print("|---|---|---|---|---|---|---|---|")
-    ratio = np.array([np.median(per_step[a] / per_step[0]) for a in range(m)])
+    ratio = np.array([np.median(per_step[a] / per_step[0]) for a in range(len(sims))])
     settle_ratio = settle / settle[0]
     for a, v in enumerate(order):
         same = np.array_equal(sims[0].positions, sims[a].positions)

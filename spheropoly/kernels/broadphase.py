@@ -387,8 +387,9 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
     ``domain`` = (xmin, ymin, xmax, ymax, cell size) [length].
     ``skin_rule`` = (smallest pair skin, largest pair skin [length], horizon [time]): each
     grain's half-skin, written to ``g_skin``, is its speed (|v| + |ω|(b − r): the fastest
-    any of its points can move) times the horizon, kept within half those bounds; equal
-    bounds give one fixed skin. The cell size must cover twice the bounding radius plus the
+    any of its points can move) times the horizon, or its displacement ``g_disp`` over the
+    interval that ends now if larger, kept within half those bounds; equal bounds give one
+    fixed skin. The cell size must cover twice the bounding radius plus the
     largest pair skin.
     """
     t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key, t_gap = staging
