@@ -15,6 +15,7 @@ import numpy as np
 from .errors import ConfigError, SimulationError
 from .kernels import integrate as K
 from .kernels.broadphase import build_edge_grids
+from .kernels.contact import CORE_CROSSING
 from .model import ContactModel
 from .shapes import Shape, pack_shapes
 
@@ -58,7 +59,8 @@ class Simulation:
       wall_model: :class:`ContactModel` for grain–wall contacts (same law names, own
         parameters); default ``model``.
       gravity: (g_x, g_y) [length/time²].
-      dt: time step [time] or ``"auto"`` = 0.1·√(m_min/k_n).
+      dt: time step [time] or ``"auto"`` = 0.1·√(m_eff,min/k_n), m_eff = m/(1 + m b²/I) the
+        smallest effective contact mass (b: ``Shape.contact_lever_arm``; m_eff = m for disks).
       integrator: ``"verlet"`` (default), ``"gear5"`` or ``"euler"`` (semi-implicit).
       domain: ((x_min, y_min), (x_max, y_max)) [length]; a grain leaving it stops the run.
         Default: the box around grains and walls, padded by its own size.
@@ -236,10 +238,18 @@ class Simulation:
         if not hasattr(self, "wall_on") or len(self.wall_on) != len(w):
             self.wall_on = np.ones(len(w), dtype=np.int8)
 
-        m_min = float(self.mass.min())
-        auto = 0.1 * math.sqrt(m_min / max(self.model.kn, self.wall_model.kn))
+        # the smallest effective contact mass m/(1 + m b²/I) of the grains (b: a shape's
+        # largest lever arm of a surface contact, Shape.contact_lever_arm): a corner of an
+        # elongated or nonconvex grain meets less inertia than a disk of its mass, so its
+        # collision is shorter; the disk rule applied to it gives every shape at least the
+        # steps per collision a disk gets (docs/contact-model.md, "Time step")
+        factors = np.array([sh.effective_mass_factor for sh in self._shapes])
+        m_eff = self.mass * factors[shape_of]
+        self.m_eff_min = float(m_eff.min())
+        self._m_eff_grain = int(np.argmin(m_eff))
+        auto = 0.1 * math.sqrt(self.m_eff_min / max(self.model.kn, self.wall_model.kn))
         self.dt = auto if self._dt_request == "auto" else float(self._dt_request)
-        self._check_dt(m_min)
+        self._check_dt(self.m_eff_min)
         diam = math.sqrt(4 * float(np.mean(self.packed.areas[shape_of])) / math.pi)
         if self._skin_request is not None:
             base = float(self._skin_request)
@@ -306,19 +316,28 @@ class Simulation:
             i, j = int(self.pair_i[worst]), int(self.pair_j[worst])
             what = f"wall {j}" if self.pair_kind[worst] == 1 else f"grain {j}"
             self._built = False
+            if ratio[worst] >= CORE_CROSSING:
+                raise ConfigError(f"initial state: the core of grain {i} crosses {what}; "
+                                  "space the grains out (or insert them with a scene's "
+                                  "filling routine)")
             raise ConfigError(
                 f"initial state: grain {i} overlaps {what} by {ratio[worst]:.2f}× the allowed "
                 f"depth ({self.max_overlap_fraction:g} × the smaller sweep radius); space the "
                 "grains out (or insert them with a scene's filling routine)")
 
-    def _check_dt(self, m_min):
-        # at least 10 steps per collision of the two lightest grains (m* = m/2) or with a wall
+    def _check_dt(self, m_eff_min):
+        # at least 10 steps per collision of the two grains of smallest effective contact
+        # mass (m* = m_eff/2) or of one with a wall
         kn = max(self.model.kn, self.wall_model.kn)
-        limit = math.pi * math.sqrt(0.5 * m_min / kn) / 10.0
+        limit = math.pi * math.sqrt(0.5 * m_eff_min / kn) / 10.0
         if self.dt > limit:
-            raise ConfigError(f"Simulation [dt]: Δt = {self.dt:.3g} is too large for k_n = "
-                              f"{kn:.3g} and the lightest grain (m = {m_min:.3g}): a collision "
-                              f"lasts ~{10 * limit:.3g}; use Δt < {limit:.3g} (or dt='auto')")
+            g = self._m_eff_grain
+            shape = self._shapes[self._grain_shape[g]]
+            raise ConfigError(
+                f"Simulation [dt]: Δt = {self.dt:.3g} is too large for k_n = {kn:.3g} and "
+                f"grain {g} ({shape.name}, effective contact mass {m_eff_min:.3g} = "
+                f"{shape.effective_mass_factor:.3g} × its mass): a corner collision lasts "
+                f"~{10 * limit:.3g}; use Δt < {limit:.3g} (or dt='auto')")
         speed = np.hypot(*self.vel.T) + np.abs(self.omg) * self.packed.bounding_radii[
             self.shape_of]
         reach = speed * self.dt / self.packed.radii[self.shape_of]
@@ -511,6 +530,14 @@ class Simulation:
                 f"step {step} (t = {t:.6g}): grain {g} has a non-finite position or velocity; "
                 f"likely cause: Δt = {self.dt:.3g} too large for k_n = {self.model.kn:.3g} "
                 "(try dt='auto' or half the step) or an explosive initial overlap")
+        if code == K.OVERLAP and self.ledger[2] >= CORE_CROSSING:
+            what = f"wall {other}" if extra == 1 else f"grain {other}"
+            raise SimulationError(
+                f"step {step} (t = {t:.6g}): the core of grain {g} crossed {what} (a vertex "
+                "passed through a core edge: the contact there is lost); likely cause: "
+                f"k_n = {self.model.kn:.3g} too soft for the load or impact speed, or Δt = "
+                f"{self.dt:.3g} too large for the sweep radius — raise kn, lower dt or enlarge "
+                "the sweep radius")
         if code == K.OVERLAP:
             what = f"wall {other}" if extra == 1 else f"grain {other}"
             raise SimulationError(
@@ -603,6 +630,9 @@ class Simulation:
             "tangential_law": self.model.tangential,
             "integrator": self.integrator,
             "dt": self.dt,
+            "dt_rule": ("0.1·√(m_eff,min/k_n), m_eff = m/(1 + m·b²/I)" if self._dt_request == "auto"
+                        else "given"),
+            "effective_mass_min": self.m_eff_min,
             "skin": self.skin,  # the largest pair gap
             "skin_rule": "fixed" if self.skin_rule[2] == 0.0 else (
                 f"per grain: {SKIN_HORIZON_STEPS} steps of travel, "

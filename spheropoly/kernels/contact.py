@@ -5,19 +5,25 @@ For a vertex V of one body (the *owner*) and an edge E of the other, the overlap
 points from the closest point Q on E towards V, T is N rotated by +90°, and the force acts at
 the midpoint of the overlap, R = Q + N (r_other − δ/2). The owner receives +F, the other −F.
 
-Counting rule (DESIGN.md, "count each vertex–vertex contact once"): a contact whose closest
-point is *inside* an edge is always counted (a vertex in a notch touching two edges gets two
-forces, as it should). A contact whose closest point is an edge *end* is a vertex–vertex
-contact; it is counted once, from side 0 (vertices of the pair's first body), and only when each
-vertex lies in the other's vertex (Voronoi) region — otherwise the same touch is already counted
-as a vertex–edge contact. So a rounded corner hitting a corner acts like one disk–disk contact.
+Counting rule (docs/contact-model.md). Summing every vertex–edge term counts a corner–corner
+touch up to four times. spheropoly takes the pair potential
 
-Crossing corners: when corner P of one body lies inside an edge next to corner W of the
-other and W inside an edge next to P, both interior contacts count, and their shared corner
-overlap is taken out once by a central term −½k⟨r_i + r_j − |P − W|⟩² between P and W. At
-either boundary of that state the term cancels the contact that turns into the (uncounted)
-vertex–vertex one exactly — same point, overlap and normal — so the potential and the force
-stay continuous and the spring law conserves energy (tests/test_dynamics.py).
+    U = Σ_{vertex–edge} ½k⟨δ⟩² − Σ_{vertex pairs (P, W)} c_PW · ½k⟨r_i + r_j − |P − W|⟩²,
+
+c_PW = (edges at P) + (edges at W) − 1, a constant of the two shapes. Every term is C¹ away
+from a core crossing and the weights never change, so U is continuous and F = −∇U for convex
+and nonconvex cores alike: no term switches on or off at a finite overlap. Evaluated: a
+vertex–edge term whose closest point is inside the edge counts once; one that is clamped to
+an edge end equals the vertex pair term of that end, so all of them and the pair's −c_PW
+collapse into one term of weight 1 − m for the vertex pair, m = the number of edges at P or
+at W that face the other vertex (W projects beyond P onto an edge at P, or the reverse).
+Two rounded corners tip to tip (m = 0): one vertex–vertex contact, like two disks; a vertex
+in an edge's slab near a corner (m = 1): nothing more; crossing corners (m = 2): the shared
+overlap taken out once; a vertex in a notch: both edge contacts. Weight-1 vertex pairs carry
+friction (the spring of their host feature); negative weights take out the normal law only.
+
+Core crossing: a vertex inside the other's core polygon, or a core edge crossing a pill's or
+a wall's core segment, is reported as the overlap ratio CORE_CROSSING (the run stops there).
 
 Everything here is numba, on flat arrays; nothing raises.
 """
@@ -31,43 +37,72 @@ from .laws import (damping_coefficient, dissipated_energy, normal_force_damped, 
 
 KIND_GRAIN = 0
 KIND_WALL = 1
+# the overlap ratio reported for a pair whose cores cross (a vertex passed through a core edge)
+CORE_CROSSING = 1e300
 
 
 @nb.njit(cache=True, inline="always")
-def _in_vertex_region(wv, off, n, v, px, py, wx, wy):
-    """True if point W lies in the exterior vertex region of vertex v (at P) of a body."""
+def _faces(px, py, qx, qy, wx, wy):
+    """1 if W projects beyond P onto the core edge P → Q (W's closest point on that edge is
+    not P), else 0 [-]."""
+    return 1 if (wx - px) * (qx - px) + (wy - py) * (qy - py) > 0.0 else 0
+
+
+@nb.njit(cache=True, inline="always")
+def _open_edges(wv, off, n, v, px, py, wx, wy):
+    """How many core edges at vertex v (point P) of a grain face W (0, 1 or 2: a disk has no
+    edge, a pill one, a polygon two) [-]."""
     if n == 1:
-        return True
+        return 0
     if n == 2:
-        dx = wv[off + 1, 0] - wv[off, 0]
-        dy = wv[off + 1, 1] - wv[off, 1]
-        s = (wx - px) * dx + (wy - py) * dy
-        return s <= 0.0 if v == 0 else s >= 0.0
-    prv = off + (v - 1 + n) % n
-    nxt = off + (v + 1) % n
-    s_in = (wx - px) * (px - wv[prv, 0]) + (wy - py) * (py - wv[prv, 1])
-    s_out = (wx - px) * (wv[nxt, 0] - px) + (wy - py) * (wv[nxt, 1] - py)
-    return s_in >= 0.0 and s_out <= 0.0
+        o = off + 1 - v
+        return _faces(px, py, wv[o, 0], wv[o, 1], wx, wy)
+    nxt = off + v + 1 if v + 1 < n else off
+    prv = off + v - 1 if v > 0 else off + n - 1
+    return (_faces(px, py, wv[nxt, 0], wv[nxt, 1], wx, wy)
+            + _faces(px, py, wv[prv, 0], wv[prv, 1], wx, wy))
 
 
 @nb.njit(cache=True, inline="always")
-def _inside_an_edge_at(wv, off, n, v, px, py, wx, wy):
-    """True if W projects inside one of the (one or two) edges at vertex v (point P)."""
-    for k in range(2 if n >= 3 else 1):
-        if n == 2:
-            other = off + (1 - v)
-        elif k == 0:
-            other = off + (v + 1) % n
-        else:
-            other = off + (v - 1 + n) % n
-        ex = wv[other, 0] - px
-        ey = wv[other, 1] - py
-        ll = ex * ex + ey * ey
-        if ll > 0.0:
-            u = ((wx - px) * ex + (wy - py) * ey) / ll
-            if 0.0 < u < 1.0:
-                return True
-    return False
+def _segments_cross(ax, ay, bx, by, cx, cy, dx, dy):
+    """True if the segments AB and CD cross properly (each separates the other's ends)."""
+    d1 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    d2 = (bx - ax) * (dy - ay) - (by - ay) * (dx - ax)
+    d3 = (dx - cx) * (ay - cy) - (dy - cy) * (ax - cx)
+    d4 = (dx - cx) * (by - cy) - (dy - cy) * (bx - cx)
+    return d1 * d2 < 0.0 and d3 * d4 < 0.0
+
+
+@nb.njit(cache=True)
+def _inside_core(wv, off, n, px, py):
+    """True if P lies inside the core polygon (n ≥ 3 vertices from ``off``): crossing number.
+    Called only when P is on the inner side of an edge it touches (rare), so O(n) is fine."""
+    inside = False
+    for k in range(n):
+        ax = wv[off + k, 0]
+        ay = wv[off + k, 1]
+        kb = off + k + 1 if k + 1 < n else off
+        bx = wv[kb, 0]
+        by = wv[kb, 1]
+        if (ay > py) != (by > py):
+            xc = ax + (py - ay) * (bx - ax) / (by - ay)
+            if px < xc:
+                inside = not inside
+    return inside
+
+
+@nb.njit(cache=True, inline="always")
+def _owner_edge_crosses(wv, off, n, v, px, py, ax, ay, bx, by):
+    """True if a core edge of a grain at its vertex v (point P) crosses the segment AB."""
+    if n == 1:
+        return False
+    if n == 2:
+        o = off + 1 - v
+        return _segments_cross(px, py, wv[o, 0], wv[o, 1], ax, ay, bx, by)
+    nxt = off + v + 1 if v + 1 < n else off
+    prv = off + v - 1 if v > 0 else off + n - 1
+    return (_segments_cross(px, py, wv[nxt, 0], wv[nxt, 1], ax, ay, bx, by)
+            or _segments_cross(px, py, wv[prv, 0], wv[prv, 1], ax, ay, bx, by))
 
 
 @nb.njit(cache=True, inline="always")
@@ -301,165 +336,182 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
     lean = kind == KIND_GRAIN and ni >= 2 and nj >= 2
     eoffi = s_off[si]
     reach2 = (ri + rj) * (ri + rj)
+    crossed = False
     for f in range(f_first, f_end):
         if f_gap[f] > budget:  # still apart: no geometry needed
             continue
         side = f_side[f]
         v = f_v[f]
         e = f_e[f]
-        # owner point P (a vertex) and closest point Q on the other body's feature
+        s0 = side == 0
+        n_o = nj if s0 else ni  # vertices of the body that owns feature e
+        # owner point P (a vertex) and the other body's edge A → B (or disk centre)
         if lean:
-            own = offi if side == 0 else offj
-            oth = offj if side == 0 else offi
-            n_o = nj if side == 0 else ni
+            own = offi if s0 else offj
+            oth = offj if s0 else offi
             px = wv[own + v, 0]
             py = wv[own + v, 1]
             ax, ay, bx, by, ex, ey, t = _edge_projection(
-                wv, oth, n_o, e, e_inv2[(eoffj if side == 0 else eoffi) + e], px, py)
+                wv, oth, n_o, e, e_inv2[(eoffj if s0 else eoffi) + e], px, py)
             tc = min(1.0, max(0.0, t))
             dx = px - ax - tc * ex
             dy = py - ay - tc * ey
-            if dx * dx + dy * dy >= reach2:
-                f_spring[f] = 0.0
-                continue
-        elif side == 0:
-            px = wv[offi + v, 0]
-            py = wv[offi + v, 1]
-        elif kind == KIND_GRAIN:
-            px = wv[offj + v, 0]
-            py = wv[offj + v, 1]
-        else:
-            px = walls[j, 0] if v == 0 else walls[j, 2]
-            py = walls[j, 1] if v == 0 else walls[j, 3]
-        n_other = nj if side == 0 else ni
-        if e < 0:  # the other body is a disk: its centre
-            qx = xj if side == 0 else xi
-            qy = yj if side == 0 else yi
-            endpoint = True
-            end_x = qx
-            end_y = qy
-            if (px - qx) * (px - qx) + (py - qy) * (py - qy) >= reach2:
+            if dx * dx + dy * dy >= reach2:  # the segment is out of reach, so are its ends
                 f_spring[f] = 0.0
                 continue
         else:
-            if lean:
-                pass  # edge A→B, E and the unclamped t are those of the pre-test
-            elif side == 0 and kind == KIND_WALL:
-                ax = walls[j, 0]
-                ay = walls[j, 1]
-                bx = walls[j, 2]
-                by = walls[j, 3]
-                ex = bx - ax
-                ey = by - ay
-                t = ((px - ax) * ex + (py - ay) * ey) * (1.0 / (ex * ex + ey * ey))
+            if s0:
+                px = wv[offi + v, 0]
+                py = wv[offi + v, 1]
+            elif kind == KIND_GRAIN:
+                px = wv[offj + v, 0]
+                py = wv[offj + v, 1]
             else:
-                ax, ay, bx, by, ex, ey, t = _edge_projection(
-                    wv, offj if side == 0 else offi, n_other, e,
-                    e_inv2[(eoffj if side == 0 else eoffi) + e], px, py)
-            endpoint = t <= 0.0 or t >= 1.0
-            if t <= 0.0:
-                end_x = ax
-                end_y = ay
+                px = walls[j, 0] if v == 0 else walls[j, 2]
+                py = walls[j, 1] if v == 0 else walls[j, 3]
+            if e < 0:  # the other body is a disk: its centre
+                if not s0:  # (P, centre) is a vertex pair, hosted once: from side 0
+                    f_spring[f] = 0.0
+                    continue
+                ax = xj
+                ay = yj
+                if (px - ax) * (px - ax) + (py - ay) * (py - ay) >= reach2:
+                    f_spring[f] = 0.0
+                    continue
+                bx = ax
+                by = ay
+                ex = 0.0
+                ey = 0.0
+                t = 0.0
             else:
-                end_x = bx
-                end_y = by
-            if endpoint:
-                qx = end_x
-                qy = end_y
-            else:
-                qx = ax + t * ex
-                qy = ay + t * ey
-            if (px - qx) * (px - qx) + (py - qy) * (py - qy) >= reach2:
-                f_spring[f] = 0.0  # apart (for two polygons the pre-test took most of these)
-                continue
-            if endpoint:
-                # a polygon's edge end counts only from the edge that starts there (t ≤ 0),
-                # and only if P is in that corner's vertex region (beyond the previous edge)
-                if n_other >= 3:
-                    if t >= 1.0:
-                        endpoint = False
-                        f_spring[f] = 0.0
-                        continue
-                    off_other = offj if side == 0 else offi
-                    ip = off_other + (e - 1 + n_other) % n_other
-                    if (px - ax) * (ax - wv[ip, 0]) + (py - ay) * (ay - wv[ip, 1]) < 0.0:
-                        f_spring[f] = 0.0
-                        continue
-        if endpoint:
-            # vertex–vertex: once per vertex pair, from side 0, mutual vertex regions
-            if side == 1:
-                f_spring[f] = 0.0
-                continue
-            if not _in_vertex_region(wv, offi, ni, v, px, py, end_x, end_y):
-                f_spring[f] = 0.0
-                continue
+                if s0 and kind == KIND_WALL:
+                    ax = walls[j, 0]
+                    ay = walls[j, 1]
+                    bx = walls[j, 2]
+                    by = walls[j, 3]
+                    ex = bx - ax
+                    ey = by - ay
+                    t = ((px - ax) * ex + (py - ay) * ey) * (1.0 / (ex * ex + ey * ey))
+                else:
+                    ax, ay, bx, by, ex, ey, t = _edge_projection(
+                        wv, offj if s0 else offi, n_o, e,
+                        e_inv2[(eoffj if s0 else eoffi) + e], px, py)
+                tc = min(1.0, max(0.0, t))
+                dx = px - ax - tc * ex
+                dy = py - ay - tc * ey
+                if dx * dx + dy * dy >= reach2:
+                    f_spring[f] = 0.0
+                    continue
         if gamma < 0.0:  # the pair's damping, once, at its first contact
             gamma = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
-        # the owner's and the other's state by selects: one inlined copy of the contact law,
-        # not one per side (less code, fewer registers spilled in this long loop)
-        s0 = side == 0
-        fx, fy, rx, ry, spring, pw, en, delta = _contact(
-            px, py, qx, qy, ri if s0 else rj, rj if s0 else ri,
-            xi if s0 else xj, yi if s0 else yj, vxi if s0 else vxj, vyi if s0 else vyj,
-            wi if s0 else wj, xj if s0 else xi, yj if s0 else yi, vxj if s0 else vxi,
-            vyj if s0 else vyi, wj if s0 else wi, gamma, f_spring[f], normal_id, tangential_id,
-            law, dt)
-        if not s0:
-            fx = -fx  # force on i
-            fy = -fy
-        f_spring[f] = spring
-        if delta <= 0.0:
-            continue
-        active += 1
-        fxi += fx
-        fyi += fy
-        ti += (rx - xi) * fy - (ry - yi) * fx
-        tj -= (rx - xj) * fy - (ry - yj) * fx
-        lost += pw
-        energy += en
-        if delta > worst:
-            worst = delta
-        if side == 0 and not endpoint and ni >= 2 and (ni == 2 or s_convex[eoffi + v]):
-            # Crossing corners: P (vertex v of i) inside an edge of j next to a corner W of j,
-            # and W inside an edge of i next to P. Both interior contacts count; their shared
-            # corner overlap is taken out once: a central term −½k⟨r_i + r_j − |P − W|⟩²
-            # between P and W. At either boundary of this state it cancels the contact that
-            # turns into the (uncounted) vertex–vertex one exactly, so energy and force stay
-            # continuous (see docs/contact-model.md).
-            for end in range(2):
+        spring_used = False
+        if e >= 0 and 0.0 < t < 1.0:
+            # P inside the edge's slab: always one contact (a vertex in a notch touching two
+            # edges gets two). The owner's and the other's state by selects: one inlined copy
+            # of the contact law, not one per side.
+            fx, fy, rx, ry, spring, pw, en, delta = _contact(
+                px, py, ax + t * ex, ay + t * ey, ri if s0 else rj, rj if s0 else ri,
+                xi if s0 else xj, yi if s0 else yj, vxi if s0 else vxj, vyi if s0 else vyj,
+                wi if s0 else wj, xj if s0 else xi, yj if s0 else yi, vxj if s0 else vxi,
+                vyj if s0 else vyi, wj if s0 else wi, gamma, f_spring[f], normal_id,
+                tangential_id, law, dt)
+            if not s0:
+                fx = -fx  # force on i
+                fy = -fy
+            f_spring[f] = spring
+            spring_used = True
+            if delta > 0.0:
+                active += 1
+                fxi += fx
+                fyi += fy
+                ti += (rx - xi) * fy - (ry - yi) * fx
+                tj -= (rx - xj) * fy - (ry - yj) * fx
+                lost += pw
+                energy += en
+                if delta > worst:
+                    worst = delta
+            # core crossing: P inside the other's core polygon (tested only when P is on the
+            # inner side of this edge: CCW cores have their inside on the left), or a core
+            # edge at P crossing a pill's or a wall's core segment
+            if n_o >= 3:  # (a wall counts as 2 vertices)
+                if ex * (py - ay) - ey * (px - ax) > 0.0 and _inside_core(
+                        wv, offj if s0 else offi, n_o, px, py):
+                    crossed = True
+            elif s0:
+                crossed = crossed or _owner_edge_crosses(wv, offi, ni, v, px, py, ax, ay, bx,
+                                                         by)
+            elif kind == KIND_GRAIN:
+                crossed = crossed or _owner_edge_crosses(wv, offj, nj, v, px, py, ax, ay, bx,
+                                                         by)
+            else:  # a wall end against a pill's core
+                crossed = crossed or _segments_cross(walls[j, 0], walls[j, 1], walls[j, 2],
+                                                     walls[j, 3], ax, ay, bx, by)
+        if s0:
+            # vertex pairs (P, W), W a vertex of the other body, each hosted by one feature:
+            # a polygon's W at the edge that starts there, a pill's or wall's two ends at its
+            # one edge, a disk's centre at its one feature. Weight 1 − m, m = number of core
+            # edges at P or at W that face the other vertex (docs/contact-model.md): the
+            # potential is then Σ_{vertex–edge} U − Σ_{vertex pairs} c·U with constant c,
+            # continuous by construction.
+            n_w = 1 if (e < 0 or (kind == KIND_GRAIN and nj >= 3)) else 2
+            for end in range(n_w):
                 wx = ax if end == 0 else bx
                 wy = ay if end == 0 else by
                 dvx = px - wx
                 dvy = py - wy
                 dvv2 = dvx * dvx + dvy * dvy
-                if dvv2 >= reach2 or dvv2 == 0.0:  # the usual case: the corners are apart
+                if dvv2 >= reach2:  # the usual case: the vertices are apart
                     continue
-                if kind == KIND_GRAIN and nj >= 3:
-                    w_index = e if end == 0 else (e + 1 if e + 1 < nj else 0)
-                    if s_convex[eoffj + w_index] == 0:
-                        continue
-                dvv = math.sqrt(dvv2)
-                delta_vv = ri + rj - dvv
-                if delta_vv <= 0.0:
-                    continue
-                if not _inside_an_edge_at(wv, offi, ni, v, px, py, wx, wy):
-                    continue
-                fx, fy, rx, ry, pw, en = _normal_pair(
-                    px, py, wx, wy, dvv, delta_vv, rj, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj,
-                    wj, gamma, normal_id, law, dt)
-                fxi -= fx
-                fyi -= fy
-                ti -= (rx - xi) * fy - (ry - yi) * fx
-                tj += (rx - xj) * fy - (ry - yj) * fx
-                lost -= pw
-                energy -= en
+                m = _open_edges(wv, offi, ni, v, px, py, wx, wy)
+                if e >= 0:
+                    if n_w == 2:  # a pill's or a wall's end: its one edge, to the other end
+                        m += _faces(wx, wy, bx if end == 0 else ax, by if end == 0 else ay,
+                                    px, py)
+                    else:  # a polygon's vertex e: edges to its next (B) and previous vertex
+                        ip = offj + e - 1 if e > 0 else offj + nj - 1
+                        m += (_faces(wx, wy, bx, by, px, py)
+                              + _faces(wx, wy, wv[ip, 0], wv[ip, 1], px, py))
+                weight = 1 - m
+                if weight == 1:  # a vertex–vertex contact with friction; spring of this slot
+                    fx, fy, rx, ry, spring, pw, en, delta = _contact(
+                        px, py, wx, wy, ri, rj, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj, wj,
+                        gamma, f_spring[f], normal_id, tangential_id, law, dt)
+                    f_spring[f] = spring
+                    spring_used = True
+                    if delta > 0.0:
+                        active += 1
+                        fxi += fx
+                        fyi += fy
+                        ti += (rx - xi) * fy - (ry - yi) * fx
+                        tj -= (rx - xj) * fy - (ry - yj) * fx
+                        lost += pw
+                        energy += en
+                        if delta > worst:
+                            worst = delta
+                elif weight < 0 and dvv2 > 0.0:  # overlap counted too often: take it out
+                    dvv = math.sqrt(dvv2)
+                    fx, fy, rx, ry, pw, en = _normal_pair(
+                        px, py, wx, wy, dvv, ri + rj - dvv, rj, xi, yi, vxi, vyi, wi, xj, yj,
+                        vxj, vyj, wj, gamma, normal_id, law, dt)
+                    fxi += weight * fx
+                    fyi += weight * fy
+                    ti += weight * ((rx - xi) * fy - (ry - yi) * fx)
+                    tj -= weight * ((rx - xj) * fy - (ry - yj) * fx)
+                    lost += weight * pw
+                    energy += weight * en
+        if not spring_used:
+            f_spring[f] = 0.0
+    if crossed:
+        worst = CORE_CROSSING
     out[p, 0] = fxi
     out[p, 1] = fyi
     out[p, 2] = ti
     out[p, 3] = tj
     out[p, 4] = lost
     out[p, 5] = energy
-    if active > 0:  # the deepest overlap over the allowed one (one division per pair)
+    if worst == CORE_CROSSING:
+        pass
+    elif active > 0:  # the deepest overlap over the allowed one (one division per pair)
         worst = worst / allowed if allowed > 0.0 else math.inf
     out[p, 6] = worst
     out[p, 7] = active

@@ -106,6 +106,46 @@ class Shape:
         return np.column_stack([d[:, 1], -d[:, 0]])
 
     @property
+    def contact_lever_arm(self):
+        """Largest lever arm b = |x × n| of a contact force about the centroid, over every
+        point x of the swept boundary with its outward normal n [length]; 0 for a disk.
+
+        Exact: on an edge (normal fixed) |x × n| is linear along it, so its ends count; on a
+        convex vertex's cap (normals sweeping the exterior angle) it is |V|·|sin(φ_n − φ_V)|,
+        whose largest value on an arc is |V| if the arc holds φ_V ± π/2, else at an end.
+        Reflex vertices have no cap. A pill is a 2-gon with opposite edge normals.
+        """
+        v = self._vertices
+        if len(v) == 1:
+            return 0.0
+        normals = self.edge_normals
+        if len(v) == 2:
+            normals = np.vstack([normals, -normals])
+        nxt = np.roll(v, -1, axis=0)
+        cross = lambda a, b: a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]  # noqa: E731
+        best = float(max(np.abs(cross(v, normals)).max(), np.abs(cross(nxt, normals)).max()))
+        prev_normals = np.roll(normals, 1, axis=0)
+        for vertex, n_in, n_out in zip(v, prev_normals, normals):
+            turn = math.atan2(float(cross(n_in, n_out)), float(n_in @ n_out))
+            size = math.hypot(*vertex)
+            if turn <= 0.0 or size == 0.0:
+                continue
+            # does the arc [φ_in, φ_in + turn] hold a direction perpendicular to V?
+            start = math.atan2(n_in[1], n_in[0]) - math.atan2(vertex[1], vertex[0])
+            for target in (0.5 * math.pi, 1.5 * math.pi):
+                if (target - start) % (2 * math.pi) <= turn:
+                    best = max(best, size)
+        return best
+
+    @property
+    def effective_mass_factor(self):
+        """m_eff / m = 1 / (1 + m b²/I) = 1 / (1 + A b²/J) with b the
+        :attr:`contact_lever_arm`: the smallest mass a contact force at the surface meets
+        (translation plus rotation), relative to the mass [-]. 1 for a disk."""
+        b = self.contact_lever_arm
+        return 1.0 / (1.0 + self._area * b * b / self._second_moment)
+
+    @property
     def equivalent_diameter(self):
         """Diameter of the disk with the same area, √(4A/π) [length]."""
         return math.sqrt(4.0 * self._area / math.pi)
