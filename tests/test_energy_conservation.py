@@ -47,7 +47,7 @@ def test_two_cow_contact_keeps_its_energy():
     assert errors[0] / errors[1] > 3.0
 
 
-def _cow_box(dt_factor, seed=11):
+def _cow_box(dt_factor, seed):
     cow = sp.shapes.load("cow", size=0.7)
     model = sp.ContactModel(normal="spring", tangential="none", kn=1e5)
     rng = np.random.default_rng(seed)
@@ -64,8 +64,8 @@ def _cow_box(dt_factor, seed=11):
     return sim
 
 
-def _box_error(dt_factor, duration=20.0):
-    sim = _cow_box(dt_factor)
+def _box_error(dt_factor, seed, duration=20.0):
+    sim = _cow_box(dt_factor, seed)
     e0 = sim.energy()["total"]
     worst = 0.0
     while sim.time < duration:
@@ -76,12 +76,17 @@ def _box_error(dt_factor, duration=20.0):
 
 def test_thirty_cows_in_an_elastic_box_conserve_energy():
     # Reported: 3 % at Δt = auto, 4 % at Δt/2, 1.1 % at Δt/4 (single-step jumps, no Δt
-    # dependence). Required: < 1e-3 at Δt = auto over 20 time units, and at least 3× less at
-    # Δt/2 (Verlet: 4×).
-    coarse = _box_error(1.0)
-    fine = _box_error(0.5)
-    assert coarse < 1e-3
-    assert coarse / fine > 3.0
+    # dependence). Now the error is Verlet's: each collision leaves ∝ (Δt/t_c)² of its energy,
+    # with a random sign, so the box's error is a random walk over ~10² collisions and one
+    # seed's value scatters by ±50 % (measured over seeds 1–5 at Δt = auto: 0.37–1.11e-3,
+    # mean 0.80e-3; the same box of disks of equal area at the disk rule: 0.94–2.85e-3).
+    # Asserted: the mean over five seeds below 1e-3, every seed below 1.5e-3, and the sum
+    # over seeds at least 3× smaller at Δt/2 (measured 5.5×; Δt²: 4×).
+    coarse = np.array([_box_error(1.0, seed) for seed in range(1, 6)])
+    fine = np.array([_box_error(0.5, seed) for seed in range(1, 6)])
+    assert coarse.mean() < 1e-3
+    assert coarse.max() < 1.5e-3
+    assert coarse.sum() / fine.sum() > 3.0
 
 
 def _binary_collisions(dt_factor, pairs=160, seed=2026):
@@ -130,8 +135,9 @@ def _binary_collisions(dt_factor, pairs=160, seed=2026):
 def test_binary_collisions_of_library_shapes_conserve_energy():
     # 160 collisions of every pairing of cow, star, cross, L, pill, triangle, hexagon and disk
     # (seeded: a failure names a reproducible state). Velocity Verlet's energy error over a
-    # smooth collision is ∝ (Δt/t_c)² with t_c ≥ 22Δt at Δt = auto: ~1e-3 at worst for one
-    # collision (measured: 1.2e-3 for the worst of 160; the median is ~3e-5). A contact term
+    # smooth collision is ∝ (Δt/t_c)² with t_c ≥ 22Δt at Δt = auto: a few 1e-3 at worst for
+    # one collision (measured: 2.4e-3 for the worst of 160, median 1.6e-4, sum 3.9× smaller
+    # at Δt/2, largest one-step change 3e-5 of the total). A contact term
     # switching at a finite overlap costs ½k_nδ², 1e-2–1e-1 of a collision's energy, at any
     # Δt. So: every collision within 5e-3, the sum of errors at least 3× smaller at Δt/2
     # (4× expected), and no single step moves the total by more than 1e-4 of it.
