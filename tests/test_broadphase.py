@@ -31,7 +31,7 @@ def test_staged_and_counted_rebuilds_give_the_same_lists():
     sim = settle_scene("cow", n=120, width=14.0, seed=2)
     sim.run(until=3.0)  # a pile, with sliding contacts, under grains still falling
     assert sim.contact_count() > 50
-    assert np.count_nonzero(sim.f_spring[:sim.counts[1]]) > 50  # springs to carry over
+    assert np.count_nonzero(sim.f_spring[:sim.counts[1], 0]) > 50  # springs to carry over
 
     staged = copy.deepcopy(sim)
     staged.refresh()  # slots from the previous build's counts
@@ -53,14 +53,18 @@ def test_staged_and_counted_rebuilds_give_the_same_lists():
             assert np.array_equal(got[name], reference[name]), name
     # the carried springs are the old ones, key by key
     old = dict(zip(sim.f_key[:sim.counts[1]].tolist(), sim.f_spring[:sim.counts[1]].tolist()))
-    carried = np.array([old.get(k, 0.0) for k in reference["f_key"].tolist()])
+    rows = np.array([old.get(k, [0.0, 0.0]) for k in reference["f_key"].tolist()])
+    carried = rows[:, 0]
+    # the vertex pairs' entry codes (contact.py) are carried exactly, and some pairs are in reach
+    assert np.array_equal(reference["f_spring"][:, 1], rows[:, 1])
+    assert np.count_nonzero(rows[:, 1]) > 10
     # (the two carry-overs above, a per-grain merge and a binary search, agree bitwise.)
     # Against the old list: the old spring of each key (a wrong key would give another
     # contact's spring, or zero);
     # springs held at the Coulomb limit are re-clipped, ξ = −μF_n/k_t, with F_n recomputed from
     # the end-of-step velocities (a step saw v + aΔt): up to ~1e-2 relative in the dashpot
-    assert np.allclose(reference["f_spring"], carried, rtol=0.05, atol=0.0)
-    assert np.array_equal(reference["f_spring"] != 0, carried != 0)
+    assert np.allclose(reference["f_spring"][:, 0], carried, rtol=0.05, atol=0.0)
+    assert np.array_equal(reference["f_spring"][:, 0] != 0, carried != 0)
     assert np.count_nonzero(carried) > 50
 
 

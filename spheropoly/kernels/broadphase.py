@@ -12,7 +12,9 @@ first filtered against the other body's bounding circle, then look up the other 
 grid, so the cost grows about linearly with vertices per grain.
 
 Tangential springs survive a rebuild: every feature has a key (i, j, side, vertex, edge); the
-old and new lists are both sorted by key, and a merge copies each surviving spring.
+old and new lists are both sorted by key, and a merge copies each surviving spring. Each
+feature's state is a row of ``f_spring`` ``[F, 2]``: the spring [length] and the entry codes of
+the vertex pairs it hosts (kernels.contact), carried over together.
 
 Outputs are written into preallocated arrays; if one is too small the function returns a
 nonzero code and the size it needs, and the Python side grows the arrays and calls again.
@@ -515,10 +517,11 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
                 key = f_key[f]
                 while a < a_end and old_key[a] < key:
                     a += 1
-                # a feature apart now has no spring (the force kernel would zero it in this
-                # step, and it may skip the feature from now on)
-                f_spring[f] = old_spring[a] if (a < a_end and old_key[a] == key
-                                                and f_gap[f] <= 0.0) else 0.0
+                # a feature apart now has no spring and no vertex pair within reach (the
+                # force kernel would zero them in this step, and it may skip the feature)
+                keep = a < a_end and old_key[a] == key and f_gap[f] <= 0.0
+                f_spring[f, 0] = old_spring[a, 0] if keep else 0.0
+                f_spring[f, 1] = old_spring[a, 1] if keep else 0.0
     else:
         for f in nb.prange(nf):
             key = f_key[f]
@@ -530,8 +533,9 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
                     lo = mid + 1
                 else:
                     hi = mid
-            f_spring[f] = old_spring[lo] if (lo < n_old and old_key[lo] == key
-                                             and f_gap[f] <= 0.0) else 0.0
+            keep = lo < n_old and old_key[lo] == key and f_gap[f] <= 0.0
+            f_spring[f, 0] = old_spring[lo, 0] if keep else 0.0
+            f_spring[f, 1] = old_spring[lo, 1] if keep else 0.0
     # per-grain CSR of pairs (entry p ≥ 0: grain is i of pair p; −p−1: grain is j)
     for g in range(n + 1):
         g_pstart[g] = 0

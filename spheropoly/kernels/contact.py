@@ -42,25 +42,37 @@ CORE_CROSSING = 1e300
 
 
 @nb.njit(cache=True, inline="always")
-def _faces(px, py, qx, qy, wx, wy):
-    """1 if W projects beyond P onto the core edge P → Q (W's closest point on that edge is
-    not P), else 0 [-]."""
-    return 1 if (wx - px) * (qx - px) + (wy - py) * (qy - py) > 0.0 else 0
+def _faces_from_start(vx, vy, qx, qy, px, py):
+    """1 if P projects beyond V onto the core edge V → Q that starts at vertex V, else 0.
+
+    The same arithmetic as the interior test of the feature (P, edge V → Q): the sign of
+    (P − V)·(Q − V), so that a vertex–edge term is counted by exactly one of the two (an
+    inconsistent rounding would drop or double a whole term, not an ε of it)."""
+    return 1 if (px - vx) * (qx - vx) + (py - vy) * (qy - vy) > 0.0 else 0
 
 
 @nb.njit(cache=True, inline="always")
-def _open_edges(wv, off, n, v, px, py, wx, wy):
-    """How many core edges at vertex v (point P) of a grain face W (0, 1 or 2: a disk has no
-    edge, a pill one, a polygon two) [-]."""
+def _faces_from_end(ax, ay, vx, vy, inv_len2, px, py):
+    """1 if P projects before V onto the core edge A → V that ends at vertex V, else 0: the
+    interior test's own t = ((P − A)·(V − A))/|V − A|² < 1, computed as it computes it."""
+    return 1 if ((px - ax) * (vx - ax) + (py - ay) * (vy - ay)) * inv_len2 < 1.0 else 0
+
+
+@nb.njit(cache=True, inline="always")
+def _open_edges(wv, off, n, eoff, e_inv2, v, px, py, wx, wy):
+    """How many core edges at vertex v (point P) of a grain face W: W's projection on them is
+    not P (0, 1 or 2: a disk has no edge, a pill one — vertex 0 → 1 —, a polygon two) [-]."""
     if n == 1:
         return 0
     if n == 2:
-        o = off + 1 - v
-        return _faces(px, py, wv[o, 0], wv[o, 1], wx, wy)
+        if v == 0:
+            return _faces_from_start(px, py, wv[off + 1, 0], wv[off + 1, 1], wx, wy)
+        return _faces_from_end(wv[off, 0], wv[off, 1], px, py, e_inv2[eoff], wx, wy)
     nxt = off + v + 1 if v + 1 < n else off
-    prv = off + v - 1 if v > 0 else off + n - 1
-    return (_faces(px, py, wv[nxt, 0], wv[nxt, 1], wx, wy)
-            + _faces(px, py, wv[prv, 0], wv[prv, 1], wx, wy))
+    vp = v - 1 if v > 0 else n - 1
+    return (_faces_from_start(px, py, wv[nxt, 0], wv[nxt, 1], wx, wy)
+            + _faces_from_end(wv[off + vp, 0], wv[off + vp, 1], px, py, e_inv2[eoff + vp],
+                              wx, wy))
 
 
 @nb.njit(cache=True, inline="always")
@@ -198,7 +210,7 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, norma
     d2 = dx * dx + dy * dy
     reach = ri + rj
     if d2 >= reach * reach:
-        f_spring[f] = 0.0
+        f_spring[f, 0] = 0.0
         for k in range(8):
             out[p, k] = 0.0
         return
@@ -223,9 +235,9 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, norma
     inv_m = inv_mass[i] + inv_mass[j]
     fn = normal_force_damped(normal_id, law, delta, -vn,
                              damping_coefficient(law, 1.0 / inv_m), dt)
-    spring_old = f_spring[f]
+    spring_old = f_spring[f, 0]
     ft, spring = tangential_force(tangential_id, law, fn, delta, vt, spring_old, dt)
-    f_spring[f] = spring
+    f_spring[f, 0] = spring
     fx = fn * nx - ft * ny
     fy = fn * ny + ft * nx
     # torques: r × F with r_i = −arm_i N, r_j = +arm_j N; N × F = F_t
@@ -357,7 +369,8 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
             dx = px - ax - tc * ex
             dy = py - ay - tc * ey
             if dx * dx + dy * dy >= reach2:  # the segment is out of reach, so are its ends
-                f_spring[f] = 0.0
+                f_spring[f, 0] = 0.0
+                f_spring[f, 1] = 0.0
                 continue
         else:
             if s0:
@@ -371,12 +384,14 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
                 py = walls[j, 1] if v == 0 else walls[j, 3]
             if e < 0:  # the other body is a disk: its centre
                 if not s0:  # (P, centre) is a vertex pair, hosted once: from side 0
-                    f_spring[f] = 0.0
+                    f_spring[f, 0] = 0.0
+                    f_spring[f, 1] = 0.0
                     continue
                 ax = xj
                 ay = yj
                 if (px - ax) * (px - ax) + (py - ay) * (py - ay) >= reach2:
-                    f_spring[f] = 0.0
+                    f_spring[f, 0] = 0.0
+                    f_spring[f, 1] = 0.0
                     continue
                 bx = ax
                 by = ay
@@ -400,7 +415,8 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
                 dx = px - ax - tc * ex
                 dy = py - ay - tc * ey
                 if dx * dx + dy * dy >= reach2:
-                    f_spring[f] = 0.0
+                    f_spring[f, 0] = 0.0
+                    f_spring[f, 1] = 0.0
                     continue
         if gamma < 0.0:  # the pair's damping, once, at its first contact
             gamma = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
@@ -413,12 +429,12 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
                 px, py, ax + t * ex, ay + t * ey, ri if s0 else rj, rj if s0 else ri,
                 xi if s0 else xj, yi if s0 else yj, vxi if s0 else vxj, vyi if s0 else vyj,
                 wi if s0 else wj, xj if s0 else xi, yj if s0 else yi, vxj if s0 else vxi,
-                vyj if s0 else vyi, wj if s0 else wi, gamma, f_spring[f], normal_id,
+                vyj if s0 else vyi, wj if s0 else wi, gamma, f_spring[f, 0], normal_id,
                 tangential_id, law, dt)
             if not s0:
                 fx = -fx  # force on i
                 fy = -fy
-            f_spring[f] = spring
+            f_spring[f, 0] = spring
             spring_used = True
             if delta > 0.0:
                 active += 1
@@ -449,11 +465,16 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
         if s0:
             # vertex pairs (P, W), W a vertex of the other body, each hosted by one feature:
             # a polygon's W at the edge that starts there, a pill's or wall's two ends at its
-            # one edge, a disk's centre at its one feature. Weight 1 − m, m = number of core
-            # edges at P or at W that face the other vertex (docs/contact-model.md): the
-            # potential is then Σ_{vertex–edge} U − Σ_{vertex pairs} c·U with constant c,
-            # continuous by construction.
+            # one edge, a disk's centre at its one feature. Weight [m₀ = 0] + m₀ − m, with m
+            # the number of core edges at P or at W that face the other vertex now and m₀ the
+            # same when the pair came within reach (kept in the feature's second column, 3
+            # bits per end: 0 = apart, else m₀ + 1). Between entry and exit the potential is
+            # Σ U_vertex–edge − c·U_vertex–vertex with c constant, hence continuous; at entry
+            # the pair counts once if the vertices face each other, else not at all
+            # (docs/contact-model.md).
             n_w = 1 if (e < 0 or (kind == KIND_GRAIN and nj >= 3)) else 2
+            codes = int(f_spring[f, 1])
+            new_codes = 0
             for end in range(n_w):
                 wx = ax if end == 0 else bx
                 wy = ay if end == 0 else by
@@ -462,30 +483,40 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
                 dvv2 = dvx * dvx + dvy * dvy
                 if dvv2 >= reach2:  # the usual case: the vertices are apart
                     continue
-                m = _open_edges(wv, offi, ni, v, px, py, wx, wy)
+                m = _open_edges(wv, offi, ni, eoffi, e_inv2, v, px, py, wx, wy)
                 if e >= 0:
-                    if n_w == 2:  # a pill's or a wall's end: its one edge, to the other end
-                        m += _faces(wx, wy, bx if end == 0 else ax, by if end == 0 else ay,
-                                    px, py)
-                    else:  # a polygon's vertex e: edges to its next (B) and previous vertex
-                        ip = offj + e - 1 if e > 0 else offj + nj - 1
-                        m += (_faces(wx, wy, bx, by, px, py)
-                              + _faces(wx, wy, wv[ip, 0], wv[ip, 1], px, py))
-                weight = 1 - m
-                if weight == 1:  # a vertex–vertex contact with friction; spring of this slot
+                    if n_w == 2:  # a pill's or a wall's one edge A → B
+                        if end == 0:
+                            m += _faces_from_start(ax, ay, bx, by, px, py)
+                        else:
+                            inv = (e_inv2[eoffj + e] if kind == KIND_GRAIN
+                                   else 1.0 / (ex * ex + ey * ey))
+                            m += _faces_from_end(ax, ay, bx, by, inv, px, py)
+                    else:  # a polygon's vertex e: edges to its next (B) and from the previous
+                        ep = e - 1 if e > 0 else nj - 1
+                        m += (_faces_from_start(ax, ay, bx, by, px, py)
+                              + _faces_from_end(wv[offj + ep, 0], wv[offj + ep, 1], ax, ay,
+                                                e_inv2[eoffj + ep], px, py))
+                code = (codes >> (3 * end)) & 7
+                if code == 0:  # the pair comes within reach now
+                    code = m + 1
+                new_codes |= code << (3 * end)
+                m0 = code - 1
+                weight = (1 if m0 == 0 else 0) + m0 - m
+                if weight > 0:  # a vertex–vertex contact with friction (this slot's spring)
                     fx, fy, rx, ry, spring, pw, en, delta = _contact(
                         px, py, wx, wy, ri, rj, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj, wj,
-                        gamma, f_spring[f], normal_id, tangential_id, law, dt)
-                    f_spring[f] = spring
+                        gamma, f_spring[f, 0], normal_id, tangential_id, law, dt)
+                    f_spring[f, 0] = spring
                     spring_used = True
                     if delta > 0.0:
                         active += 1
-                        fxi += fx
-                        fyi += fy
-                        ti += (rx - xi) * fy - (ry - yi) * fx
-                        tj -= (rx - xj) * fy - (ry - yj) * fx
-                        lost += pw
-                        energy += en
+                        fxi += weight * fx
+                        fyi += weight * fy
+                        ti += weight * ((rx - xi) * fy - (ry - yi) * fx)
+                        tj -= weight * ((rx - xj) * fy - (ry - yj) * fx)
+                        lost += weight * pw
+                        energy += weight * en
                         if delta > worst:
                             worst = delta
                 elif weight < 0 and dvv2 > 0.0:  # overlap counted too often: take it out
@@ -499,8 +530,9 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
                     tj -= weight * ((rx - xj) * fy - (ry - yj) * fx)
                     lost += weight * pw
                     energy += weight * en
+            f_spring[f, 1] = new_codes
         if not spring_used:
-            f_spring[f] = 0.0
+            f_spring[f, 0] = 0.0
     if crossed:
         worst = CORE_CROSSING
     out[p, 0] = fxi

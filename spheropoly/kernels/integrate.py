@@ -307,7 +307,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             nf_old = counts[1]
             for f in nb.prange(nf_old):
                 old_key[f] = f_key[f]
-                old_spring[f] = f_spring[f]
+                old_spring[f, 0] = f_spring[f, 0]
+                old_spring[f, 1] = f_spring[f, 1]
             code, np_, nf, culprit = rebuild(
                 pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
                 wall_a, wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next,
