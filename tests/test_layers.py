@@ -1,4 +1,4 @@
-"""Layers import downward only (DESIGN.md): shapes < kernels < simulation/scenes/io < top."""
+"""Layers import downward only (docs/architecture.md): shapes < kernels < simulation/scenes/io < top."""
 
 import ast
 from pathlib import Path

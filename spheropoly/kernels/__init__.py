@@ -1,6 +1,6 @@
 """Numba kernels on flat arrays: laws, contact (narrow phase), broadphase, integrate.
 
-Nothing here imports from the layers above or raises; see DESIGN.md, Layers.
+Nothing here imports from the layers above or raises; see docs/architecture.md.
 
 Cache guard: numba's on-disk cache (``cache=True``) is keyed on the source file of each cached
 function only, but our kernels compile their callees from the other modules into themselves.

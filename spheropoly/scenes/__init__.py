@@ -1,1 +1,1 @@
-"""scenes layer (see DESIGN.md)."""
+"""scenes layer (see docs/architecture.md)."""
