@@ -427,7 +427,7 @@ class Simulation:
             self.vel, self.omg, self.acc,
             self.alp, self.inv_mass, self.inv_inertia, self.active, self.shape_of, self.gvoff,
             self.wv, self.packed.vertices, self.packed.offsets, self.packed.counts,
-            self.packed.radii, self.packed.bounding_radii, self.packed.convex,
+            self.packed.radii, self.packed.bounding_radii,
             self.edge_inv_len2, self.wall_a,
             self.wall_b, self.wall_r, self.walls, self.wall_on, m.params(), w.params(), m.normal_id,
             m.tangential_id,

@@ -59,3 +59,14 @@ def head_on(shape_i, shape_j, model, dt_per_contact=50, speed=1.0, density=1.0, 
     sim.add_grain(shape_j, (gap / 2, 0.0), angle=angle + np.pi, velocity=(-speed, 0.0),
                   density=density)
     return sim, reduced
+
+
+def largest_energy_error(sim, until, every=20):
+    """Largest |E(t) − E(0)| / E(0) of the total energy (ledger included), sampled every
+    ``every`` steps up to ``until`` [time]."""
+    e0 = sim.energy()["total"]
+    worst = 0.0
+    while sim.time < until:
+        sim.run(steps=every)
+        worst = max(worst, abs(sim.energy()["total"] - e0) / e0)
+    return worst

@@ -13,7 +13,6 @@ path; a wrong force shows against central differences of U.
 import itertools
 
 import numpy as np
-import pytest
 
 from contact_probe import LIBRARY, PairProbe, gradient_error, library_shape
 

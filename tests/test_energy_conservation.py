@@ -10,6 +10,7 @@ import numpy as np
 
 import spheropoly as sp
 
+from collide import largest_energy_error
 from contact_probe import LIBRARY, library_shape
 
 
@@ -67,13 +68,7 @@ def _cow_box(dt_factor, seed):
 
 
 def _box_error(dt_factor, seed, duration=20.0):
-    sim = _cow_box(dt_factor, seed)
-    e0 = sim.energy()["total"]
-    worst = 0.0
-    while sim.time < duration:
-        sim.run(steps=500)
-        worst = max(worst, abs(sim.energy()["total"] - e0) / e0)
-    return worst
+    return largest_energy_error(_cow_box(dt_factor, seed), duration, every=500)
 
 
 def test_thirty_cows_in_an_elastic_box_conserve_energy():

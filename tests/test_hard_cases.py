@@ -14,6 +14,7 @@ import pytest
 import spheropoly as sp
 from spheropoly.errors import ConfigError, SimulationError
 
+from collide import largest_energy_error
 from contact_probe import PairProbe
 
 ELASTIC = sp.ContactModel(normal="spring", tangential="none", kn=1e5)
@@ -26,16 +27,6 @@ def _free(model=ELASTIC, **kw):
 def _kinetic(sim):
     return 0.5 * float((sim.masses * (sim.velocities ** 2).sum(1)).sum()
                        + (sim.inertias * sim.omegas ** 2).sum())
-
-
-def _relative_energy_error(sim, until):
-    """Largest |E(t) − E(0)| / E(0) sampled every 20 steps up to ``until`` [time]."""
-    e0 = sim.energy()["total"]
-    worst = 0.0
-    while sim.time < until:
-        sim.run(steps=20)
-        worst = max(worst, abs(sim.energy()["total"] - e0) / e0)
-    return worst
 
 
 # ---- thin sweep radius against a wall of radius 0 ----------------------------------------
@@ -140,7 +131,7 @@ def test_dt_above_the_shape_bound_is_refused_and_at_the_bound_runs():
     sim = _free(dt=0.99 * limit)  # 10 steps per collision: stable, energy within a few %
     sim.add_grain(cow, (-0.9, 0.0), velocity=(0.5, 0.0), omega=1.0)
     sim.add_grain(cow, (0.9, 0.05), angle=2.0, velocity=(-0.5, 0.0))
-    assert _relative_energy_error(sim, 1.0) < 0.05
+    assert largest_energy_error(sim, 1.0) < 0.05
 
 
 def test_auto_dt_gives_a_corner_the_steps_of_a_disk():
@@ -199,7 +190,7 @@ def test_near_sharp_triangles_collide_elastically():
     sim = _free(sp.ContactModel(normal="spring", kn=1e6))
     sim.add_grain(tri, (-0.507, 0.0), angle=-math.pi / 2, velocity=(0.1, 0.0), omega=0.05)
     sim.add_grain(tri, (0.507, 0.02), angle=math.pi / 2, velocity=(-0.1, 0.0))
-    assert _relative_energy_error(sim, 0.3) < 5e-3
+    assert largest_energy_error(sim, 0.3) < 5e-3
     assert _kinetic(sim) > 0  # and they did meet: the momentum changed
     assert sim.velocities[0, 0] < 0.1 - 1e-3
 
@@ -244,7 +235,7 @@ def test_sliver_collides_like_its_mass_properties_say():
     sim.add_grain(sliver, (0.0, 0.0), omega=3.0)
     sim.add_grain(sp.shapes.disk(0.3), (0.4, 0.6), velocity=(0.0, -0.5))
     p0 = (sim.masses[:, None] * sim.velocities).sum(0)
-    assert _relative_energy_error(sim, 2.0) < 5e-3
+    assert largest_energy_error(sim, 2.0) < 5e-3
     p1 = (sim.masses[:, None] * sim.velocities).sum(0)
     assert np.abs(p1 - p0).max() < 1e-12
     assert abs(sim.velocities[1, 1] + 0.5) > 1e-3  # they met
@@ -256,7 +247,7 @@ def test_long_thin_pills_spinning_into_each_other():
     sim = _free(sp.ContactModel(normal="spring", kn=1e5))
     sim.add_grain(pill, (0.0, 0.0), omega=2.0)
     sim.add_grain(pill, (5.5, 5.5), angle=1.0, velocity=(-0.3, -0.3), omega=-1.0)
-    assert _relative_energy_error(sim, 3.0) < 5e-3
+    assert largest_energy_error(sim, 3.0) < 5e-3
 
 
 def test_vertex_exactly_at_the_reach_and_exactly_on_the_edge():
@@ -293,7 +284,7 @@ def test_corner_into_a_notch_of_a_cow_conserves_energy():
     sim = _free()
     sim.add_grain(cow, (0.0, 0.0))
     sim.add_grain(tri, (0.0, -1.1), angle=0.0, velocity=(0.0, 0.8), omega=0.5)  # between legs
-    assert _relative_energy_error(sim, 2.0) < 5e-3
+    assert largest_energy_error(sim, 2.0) < 5e-3
 
 
 def test_interlocking_crosses_and_stars_conserve_energy():
@@ -302,7 +293,7 @@ def test_interlocking_crosses_and_stars_conserve_energy():
     sim.add_grain(cross, (0.0, 0.0), omega=4.0)
     sim.add_grain(star, (1.45, 0.1), angle=0.3, velocity=(-0.4, 0.0), omega=-3.0)
     sim.add_grain(cross, (0.2, 1.3), angle=0.7, velocity=(0.0, -0.4), omega=2.0)
-    assert _relative_energy_error(sim, 4.0) < 5e-3
+    assert largest_energy_error(sim, 4.0) < 5e-3
 
 
 # ---- piles --------------------------------------------------------------------------------

@@ -255,12 +255,14 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, norma
 @nb.njit(cache=True, inline="always")
 def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, f_spring,
                 pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
-                s_convex, e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
+                e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
     """Sum the contact forces of pair ``p`` into ``out[p]``.
 
     ``out[p]`` = (F_x on i, F_y on i, torque on i, torque on j, energy dissipated this step,
-    stored energy, worst δ / allowed δ, number of active contacts) [force, force,
-    force·length, force·length, energy, energy, -, -]. Body j receives −F.
+    stored energy, worst δ / allowed δ — or CORE_CROSSING if the cores cross —, number of
+    active contacts) [force, force, force·length, force·length, energy, energy, -, -]. Body j
+    receives −F. ``f_spring`` ``[F, 2]``: per feature the tangential spring [length] and the
+    entry codes of the vertex pairs it hosts (3 bits per end; see the module docstring).
     ``e_inv2``: 1/|E|² of each packed core edge [1/length²] (saves a division per feature).
     ``walls``: float64 ``[W, 5]`` rows (x_a, y_a, x_b, y_b, radius) [length]: one array, not
     three, because CPython passes a call of more than 30 arguments as ``*args``, which numba

@@ -141,7 +141,7 @@ def _sum_pairs(g, g_pstart, g_plist, pair_out):
 def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             pos, ang, g_rot, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff,
             wv,
-            sv, s_off, s_cnt, s_rad, s_bound, s_convex, e_inv2, wall_a, wall_b, wall_r, walls,
+            sv, s_off, s_cnt, s_rad, s_bound, e_inv2, wall_a, wall_b, wall_r, walls,
             wall_on,
             law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction, skip_far,
             gear, gear_coef,
@@ -336,7 +336,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
         for p in nb.prange(n_pairs):
             pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap,
                         f_spring, pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off,
-                        s_cnt, s_rad, s_convex, e_inv2, walls, law_gg, law_gw, normal_id,
+                        s_cnt, s_rad, e_inv2, walls, law_gg, law_gw, normal_id,
                         tangential_id, consts, pair_out)
             lost += pair_out[p, 4]  # the ledger only: its summation order may vary
             elastic += pair_out[p, 5]
