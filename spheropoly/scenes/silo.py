@@ -178,6 +178,9 @@ class Silo:
         self.removed = 0
         self.waiting = []  # exited grains waiting for room at the top (reinjection)
         self.reinjected = 0
+        # grains taken out of an arch by a local restart (not exits), waiting for room
+        self.lift_waiting = []
+        self.lifted = 0
         self.t_open = None
         self.fill_time = 0.0
 
@@ -299,24 +302,52 @@ class Silo:
             if len(gone):
                 self.removed += len(gone)
                 sim.deactivate(gone)
-            return len(gone)
-        if len(gone):
+        elif len(gone):
             sim.deactivate(gone)
             self.waiting.extend(int(g) for g in gone)
-        if not self.waiting:
-            return 0
+        if not self.waiting and not self.lift_waiting:
+            return len(gone)
         act = sim.active.astype(bool)
         top = self.geometry.height
         band = top - 2 * self.insert_band
         occupied = [(x, y, self.shapes[k].bounding_radius + 0.05 * self.grains.diameter)
                     for k, (x, y) in enumerate(sim.positions) if act[k] and y > band - self.reach]
-        spots = self._free_spots([self.shapes[k] for k in self.waiting], band, occupied,
-                                 0.05 * self.grains.diameter)
+        spots = self._free_spots([self.shapes[k] for k in self.waiting + self.lift_waiting],
+                                 band, occupied, 0.05 * self.grains.diameter)
         placed, self.waiting = self.waiting[:len(spots)], self.waiting[len(spots):]
-        if placed:
-            sim.place(placed, spots, angles=self.rng.uniform(0, 2 * math.pi, len(placed)))
+        lifted_spots = spots[len(placed):]
+        lifted = self.lift_waiting[:len(lifted_spots)]
+        self.lift_waiting = self.lift_waiting[len(lifted):]
+        if placed or lifted:
+            sim.place(placed + lifted, spots[:len(placed) + len(lifted)],
+                      angles=self.rng.uniform(0, 2 * math.pi, len(placed) + len(lifted)))
             self.reinjected += len(placed)
         return len(gone)
+
+    def arch_grains(self, radius=None):
+        """Grains of the arch region: active, centre above the outlet plane and within
+        ``radius`` (default: the outlet width plus two diameters) of the outlet centre."""
+        g = self.geometry
+        radius = g.outlet + 2 * self.grains.diameter if radius is None else float(radius)
+        centre = 0.5 * g.width + g.outlet_offset
+        sim = self.sim
+        pos = sim.positions
+        near = (sim.active.astype(bool) & (pos[:, 1] >= 0.0)
+                & (np.hypot(pos[:, 0] - centre, pos[:, 1]) < radius))
+        return np.flatnonzero(near)
+
+    def lift(self, ids):
+        """Local restart: take grains (an arch) out and put them back at rest at the top of
+        the silo (``recycle`` finds them room). They are not exits; the accounting keeps them
+        as ``lifted`` / ``lift_waiting``. Returns how many were lifted."""
+        ids = [int(g) for g in ids]
+        if not ids:
+            return 0
+        self.sim.deactivate(ids)
+        self.lift_waiting.extend(ids)
+        self.lifted += len(ids)
+        self.recycle()
+        return len(ids)
 
     def in_silo(self):
         """Active grains whose centre is above the outlet plane."""
@@ -331,13 +362,15 @@ class Silo:
                 "below_outlet": falling, "removed": self.removed,
                 "waiting_for_reinjection": len(self.waiting),
                 "reinjected": self.reinjected,
+                "lifted": self.lifted, "lift_waiting": len(self.lift_waiting),
                 "exits": int(self.sim.ev_count[0])}
 
     def check_accounting(self):
         """Raise if grains were lost or invented; returns the accounting."""
         a = self.accounting()
         waiting = a["waiting_for_reinjection"]
-        if a["in_silo"] + a["below_outlet"] + a["removed"] + waiting != a["inserted"]:
+        if (a["in_silo"] + a["below_outlet"] + a["removed"] + waiting + a["lift_waiting"]
+                != a["inserted"]):
             raise AssertionError(f"particle accounting broken: {a}")
         sim = self.sim
         back_up = int((sim.active.astype(bool) & (sim.exited == 1)

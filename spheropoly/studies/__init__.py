@@ -1,0 +1,1 @@
+"""studies layer (see docs/architecture.md): campaigns of clogs, sweeps over scenes."""
