@@ -149,6 +149,25 @@ def _cmd_bench(args):
     return 0
 
 
+def _cmd_sweep(args):
+    from .studies.sweep import run_sweep
+
+    if args.workers < 1:
+        raise ConfigError(f"--workers {args.workers}: give a whole number ≥ 1")
+    aggregate = run_sweep(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler,
+                          progress=not args.quiet,
+                          overrides={"clogs": args.clogs, "max_time": args.max_time})
+    print("| shape | outlet | runs | clogs | <s> ± error | J_10 | J_30 | J_100 | flow rate |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for a in aggregate:
+        print(f"| {a['shape']} | {a['outlet']:g} | {a['runs']} | {a['clogs']} | "
+              f"{a['mean_avalanche']:.1f} ± {a['mean_avalanche_error']:.1f} | {a['J_10']:.2f} | "
+              f"{a['J_30']:.2f} | {a['J_100']:.2f} | {a['flow_rate']:.2f} |")
+    print(f"wrote {args.out}/runs.csv, aggregate.csv, mean_avalanche.png, jamming.png, ccdf.png "
+          "(each plot with its CSV)")
+    return 0
+
+
 def add_commands(sub):
     run = sub.add_parser("run", help="run a scene described in a TOML file")
     run.add_argument("scene", help="scene file (see docs/scene-files.md)")
@@ -171,6 +190,22 @@ def add_commands(sub):
     silo.add_argument("--overwrite", action="store_true", help="reuse a non-empty --out")
     silo.add_argument("--quiet", action="store_true", help="no progress bars")
     silo.set_defaults(func=_cmd_silo)
+
+    sweep = sub.add_parser("sweep", help="a grid of clogging campaigns on dask (jamming "
+                                         "probability, <s>(D))")
+    sweep.add_argument("sweep", help="sweep file (see spheropoly.studies.sweep, "
+                                     "examples/jamming_sweep.toml)")
+    sweep.add_argument("--out", required=True, help="study folder; finished runs in it are "
+                                                    "kept and skipped")
+    sweep.add_argument("--workers", type=int, default=2,
+                       help="local worker processes, one core each (default 2)")
+    sweep.add_argument("--scheduler", help="address of a running dask scheduler "
+                                           "(tcp://host:port) instead of a local cluster")
+    sweep.add_argument("--clogs", type=int, help="clogs per run (overrides [campaign] clogs)")
+    sweep.add_argument("--max-time", type=float,
+                       help="discharge time budget per run (overrides [campaign] max_time)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=_cmd_sweep)
 
     bench = sub.add_parser("bench", help="particle-steps per second on the settling benchmark")
     bench.add_argument("--shape", action="append", help="disk, hexagon, cow (default: all)")

@@ -1,11 +1,13 @@
-"""Layers import downward only (docs/architecture.md): shapes < kernels < simulation/scenes/io < top."""
+"""Layers import downward only (docs/architecture.md): shapes < kernels < simulation, scenes,
+io < analysis, viz, silo jobs < studies < cli."""
 
 import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).parents[1] / "spheropoly"
 RANK = {"shapes": 0, "errors": 0, "kernels": 1, "model": 2, "simulation": 2, "scenes": 2,
-        "io": 2, "bench": 3, "analysis": 3, "viz": 3, "silo_job": 3, "cli": 3, "cli_sim": 3}
+        "io": 2, "bench": 3, "analysis": 3, "viz": 3, "silo_job": 3, "studies": 4, "cli": 5,
+        "cli_sim": 5}
 
 
 def layer_of(module_path):

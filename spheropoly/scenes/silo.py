@@ -181,6 +181,7 @@ class Silo:
         # grains taken out of an arch by a local restart (not exits), waiting for room
         self.lift_waiting = []
         self.lifted = 0
+        self.lifted_exited = 0
         self.t_open = None
         self.fill_time = 0.0
 
@@ -343,6 +344,9 @@ class Silo:
         ids = [int(g) for g in ids]
         if not ids:
             return 0
+        # a grain that exited and bounced back above the outlet plane keeps its exit: the
+        # accounting must still find it once it is lifted (placing it clears the flag)
+        self.lifted_exited += int(self.sim.exited[ids].sum())
         self.sim.deactivate(ids)
         self.lift_waiting.extend(ids)
         self.lifted += len(ids)
@@ -363,6 +367,7 @@ class Silo:
                 "waiting_for_reinjection": len(self.waiting),
                 "reinjected": self.reinjected,
                 "lifted": self.lifted, "lift_waiting": len(self.lift_waiting),
+                "lifted_after_exit": self.lifted_exited,
                 "exits": int(self.sim.ev_count[0])}
 
     def check_accounting(self):
@@ -375,7 +380,8 @@ class Silo:
         sim = self.sim
         back_up = int((sim.active.astype(bool) & (sim.exited == 1)
                        & (sim.positions[:, 1] >= 0.0)).sum())
-        if a["exits"] != a["below_outlet"] + a["removed"] + waiting + a["reinjected"] + back_up:
+        if a["exits"] != (a["below_outlet"] + a["removed"] + waiting + a["reinjected"] + back_up
+                          + a["lifted_after_exit"]):
             raise AssertionError(f"exit events do not match the grains that left: {a}")
         return a
 

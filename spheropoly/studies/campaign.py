@@ -53,12 +53,13 @@ class ClogRules:
     check_every: float = 0.05  # how often the clog rules are checked [time]
 
     def check(self, source="campaign"):
-        if int(self.clogs) != self.clogs or self.clogs < 1:
+        if not isinstance(self.clogs, int) or isinstance(self.clogs, bool) or self.clogs < 1:
             raise ConfigError(f"{source} [clogs]: must be a whole number ≥ 1, got {self.clogs!r}")
         for name in ("max_time", "no_exit_time", "rest_time", "rest_energy", "tau",
                      "check_every"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{source} [{name}]: must be a finite number > 0, got "
                                   f"{value!r}")
         if self.restart not in ("local", "global"):

@@ -1,0 +1,269 @@
+"""Sweeps: a grid over scene fields, one clogging campaign per point, on dask.distributed.
+
+A sweep file (TOML)::
+
+    [base]                    # a scene: the sections of a scene file (docs/scene-files.md)
+    silo = { width = 12.0, height = 30.0 }
+    grains = { count = 200, dispersion = 0.1 }
+    [campaign]                # ClogRules (spheropoly.studies.campaign)
+    clogs = 10
+    [grid]                    # "section.key" = [values]: the sweep is their product
+    "silo.outlet" = [2.5, 3.0]
+    "grains.shape" = ["disk", "cow"]
+    "run.seed" = [1, 2]
+
+Each point of the grid is one task: a campaign written to ``DIR/runs/<name>/`` with
+``<name>`` = a readable label plus 10 hex digits of the SHA-1 of its resolved scene and
+rules. A run is finished when its ``result.json`` exists: running the sweep again skips it,
+so a killed sweep loses no finished run. A run that raises leaves ``error.txt`` and the others
+go on (it is tried again next time). Tasks run on a ``LocalCluster`` (``workers`` processes,
+one thread each, numba set to one thread: no oversubscription of the cores) or on the
+scheduler at ``scheduler`` (``tcp://host:port``; dask-jobqueue gives one on SLURM/PBS).
+
+At the end, from every finished run: ``DIR/runs.csv`` (a row per run), ``DIR/aggregate.csv``
+(a row per state point — the grid without ``run.seed``, avalanches of its seeds pooled),
+and the plots of ``spheropoly.viz.clogging_plots`` with their CSVs.
+"""
+
+import copy
+import csv
+import hashlib
+import io
+import itertools
+import json
+import os
+import tomllib
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis.clogging import jamming_probability, mean_avalanche
+from ..errors import ConfigError
+from ..io.scene_file import SCHEMA, resolve_scene
+from .campaign import ClogRules, run_campaign
+
+__all__ = ["load_sweep", "expand", "run_sweep", "JAMMING_N"]
+
+#: N of the jamming probabilities J_N reported per state point.
+JAMMING_N = (10, 30, 100)
+
+
+def load_sweep(path, overrides=None):
+    """Read and check a sweep file; returns (base scene, ClogRules, grid, points).
+    ``overrides``: ClogRules fields that replace the file's [campaign] (e.g. a smoke run)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such sweep file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    unknown = set(data) - {"base", "campaign", "grid"}
+    if unknown:
+        raise ConfigError(f"{path}: unknown section [{sorted(unknown)[0]}]; allowed: [base], "
+                          "[campaign], [grid]")
+    base = data.get("base", {})
+    fields = set(ClogRules.__dataclass_fields__)
+    given = data.get("campaign", {})
+    bad = set(given) - fields
+    if bad:
+        raise ConfigError(f"{path} [campaign.{sorted(bad)[0]}]: unknown key; allowed: "
+                          + ", ".join(sorted(fields)))
+    given = {**given, **{k: v for k, v in (overrides or {}).items() if v is not None}}
+    rules = ClogRules(**given).check(source=f"{path}: campaign")
+    grid = data.get("grid", {})
+    if not grid:
+        raise ConfigError(f"{path} [grid]: give at least one \"section.key\" = [values]")
+    for key, values in grid.items():
+        section, _, name = key.partition(".")
+        if section not in SCHEMA or name not in SCHEMA[section]:
+            raise ConfigError(f"{path} [grid.\"{key}\"]: not a scene field; use "
+                              "\"section.key\" with a key of docs/scene-files.md, e.g. "
+                              "\"silo.outlet\"")
+        if not isinstance(values, list) or not values:
+            raise ConfigError(f"{path} [grid.\"{key}\"]: expected a non-empty list of values, "
+                              f"got {values!r}")
+    points = expand(base, grid, source=str(path))  # every point checked before anything runs
+    return base, rules, grid, points
+
+
+def expand(base, grid, source="sweep"):
+    """The grid's points: list of (label dict, resolved scene), each validated."""
+    keys = list(grid)
+    points = []
+    for values in itertools.product(*(grid[k] for k in keys)):
+        scene = copy.deepcopy(base)
+        label = {}
+        for key, value in zip(keys, values):
+            section, _, name = key.partition(".")
+            scene.setdefault(section, {})[name] = value
+            label[key] = value
+        where = source + " [" + ", ".join(f"{k} = {v!r}" for k, v in label.items()) + "]"
+        points.append((label, resolve_scene(scene, source=where)))
+    return points
+
+
+def run_name(label, scene, rules):
+    """Readable label plus a hash of everything that defines the run."""
+    blob = json.dumps({"scene": scene, "rules": rules.__dict__}, sort_keys=True, default=str)
+    digest = hashlib.sha1(blob.encode()).hexdigest()[:10]
+    parts = []
+    for key, value in label.items():
+        short = key.partition(".")[2]
+        text = Path(str(value)).stem if isinstance(value, str) else f"{value:g}" \
+            if isinstance(value, (int, float)) else str(value)
+        parts.append(f"{short}{text}" if short not in ("shape",) else text)
+    return "-".join(parts + [digest]).replace("/", "_")
+
+
+def _task(scene, rules_dict, run_dir):
+    """One run, on a worker: a campaign into ``run_dir``; result.json marks it finished."""
+    import numba
+
+    numba.set_num_threads(1)  # one core per worker: the workers share the machine
+    run_dir = Path(run_dir)
+    try:
+        summary = run_campaign(scene, run_dir, ClogRules(**rules_dict), overwrite=True)
+    except Exception as exc:  # recorded, the sweep goes on
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "error.txt").write_text(f"{type(exc).__name__}: {exc}\n\n"
+                                           + traceback.format_exc())
+        return {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+    tmp = run_dir / "result.json.tmp"
+    tmp.write_text(json.dumps(summary, default=float))
+    os.replace(tmp, run_dir / "result.json")
+    (run_dir / "error.txt").unlink(missing_ok=True)
+    return {"status": "done"}
+
+
+def run_sweep(sweep_path, out_dir, *, workers=2, scheduler=None, progress=True,
+              overrides=None):
+    """Run (or finish) a sweep; returns the aggregate rows. See the module docstring."""
+    base, rules, grid, points = load_sweep(sweep_path, overrides)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder; pick another path")
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ConfigError(f"--workers {workers!r}: give a whole number ≥ 1")
+    runs = [(label, scene, run_name(label, scene, rules)) for label, scene in points]
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    todo = [(label, scene, name) for label, scene, name in runs
+            if not (out / "runs" / name / "result.json").is_file()]
+    if todo:
+        _submit(todo, rules, out, workers, scheduler, progress)
+    rows = _run_rows(runs, out)
+    aggregate = _aggregate(rows, grid, out)
+    from ..viz.clogging_plots import save_clogging_plots
+
+    save_clogging_plots(aggregate, rows, out)
+    return aggregate
+
+
+def _submit(todo, rules, out, workers, scheduler, progress):
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler is None:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc}); start one "
+                              "with `dask scheduler` or check the address") from None
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), desc="sweep", unit="run", dynamic_ncols=True)
+    try:
+        futures = [client.submit(_task, scene, rules.__dict__, str(out / "runs" / name),
+                                 key=f"spheropoly-{name}", pure=False)
+                   for _, scene, name in todo]
+        failed = 0
+        for future in as_completed(futures):
+            result = future.result()
+            failed += result["status"] == "failed"
+            if bar:
+                bar.update(1)
+                bar.set_postfix(failed=failed)
+    finally:
+        if bar:
+            bar.close()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _run_rows(runs, out):
+    rows = []
+    for label, scene, name in runs:
+        folder = out / "runs" / name
+        row = {"run": name, **{k.partition(".")[2]: _plain(v) for k, v in label.items()}}
+        row.setdefault("shape", _plain(scene["grains"]["shape"][0]["name"]))
+        row.setdefault("outlet", scene["silo"]["outlet"])
+        result = folder / "result.json"
+        if result.is_file():
+            s = json.loads(result.read_text())
+            sizes = [int(r["avalanche"]) for r in csv.DictReader(
+                io.StringIO((folder / "avalanches.csv").read_text()))]
+            row.update(status="done", clogs=s["clogs"], mean_avalanche=s["mean_avalanche"],
+                       mean_avalanche_error=s["mean_avalanche_error"],
+                       flow_rate=s["flow_rate"], temporary_clogs=s["temporary_clogs"],
+                       wall_seconds=s["timings"]["wall_seconds"], error="", sizes=sizes)
+        else:
+            err = folder / "error.txt"
+            row.update(status="failed" if err.is_file() else "missing",
+                       error=err.read_text().splitlines()[0] if err.is_file() else "",
+                       sizes=[])
+        rows.append(row)
+    fields = ["run", *[k for k in rows[0] if k not in ("run", "sizes")]]
+    _write_csv(out / "runs.csv", [{k: r.get(k, "") for k in fields} for r in rows], fields)
+    return rows
+
+
+def _plain(value):
+    return Path(value).stem if isinstance(value, str) else value
+
+
+def _aggregate(rows, grid, out):
+    keys = [k.partition(".")[2] for k in grid if k != "run.seed"] or ["outlet"]
+    if "shape" not in keys:
+        keys.insert(0, "shape")
+    if "outlet" not in keys:
+        keys.insert(1, "outlet")
+    groups = {}
+    for row in rows:
+        if row["status"] == "done":
+            groups.setdefault(tuple(row[k] for k in keys), []).append(row)
+    agg = []
+    for point, members in sorted(groups.items(), key=lambda kv: [str(x) for x in kv[0]]):
+        sizes = np.concatenate([m["sizes"] for m in members]).astype(float)
+        mean, err, n = mean_avalanche(sizes)
+        entry = dict(zip(keys, point))
+        entry.update(runs=len(members), clogs=n, mean_avalanche=mean, mean_avalanche_error=err,
+                     flow_rate=float(np.nanmean([m["flow_rate"] for m in members])),
+                     wall_seconds_per_clog=sum(m["wall_seconds"] for m in members) / max(n, 1))
+        for n_grains in JAMMING_N:
+            j = jamming_probability(sizes, n_grains)
+            entry.update({f"J_{n_grains}": j["J"], f"J_{n_grains}_low": j["low"],
+                          f"J_{n_grains}_high": j["high"]})
+        entry["sizes"] = sizes.astype(int).tolist()
+        agg.append(entry)
+    if agg:
+        fields = [k for k in agg[0] if k != "sizes"]
+        _write_csv(out / "aggregate.csv", [{k: a[k] for k in fields} for a in agg], fields)
+    return agg
+
+
+def _write_csv(path, rows, fields):
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(rows)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, path)

@@ -1,0 +1,143 @@
+"""Sweeps of clogging campaigns on dask.distributed (spheropoly.studies.sweep, the CLI)."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from spheropoly.cli import main
+
+SWEEP = """
+[base]
+silo = { width = 12.0, height = 30.0 }
+grains = { count = 200, diameter = 1.0, dispersion = 0.1, shape = "disk" }
+model = { kn = 1e5, restitution = 0.3, mu = 0.5 }
+
+[campaign]
+clogs = 3
+max_time = 60.0
+
+[grid]
+"silo.outlet" = [2.5, 3.0]
+"silo.height" = [30.0, %s]
+"""
+
+
+def _write(tmp_path, failing_height="4.0"):
+    path = tmp_path / "sweep.toml"
+    path.write_text(SWEEP % failing_height)
+    return path
+
+
+def _results(out):
+    return {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/result.json")}
+
+
+def test_sweep_runs_records_failures_and_skips_finished_runs(tmp_path, capsys):
+    # 2 outlets × 2 heights; the 4-high silo cannot hold its grains: those two runs fail
+    # (recorded with their error) and the others go on
+    path = _write(tmp_path)
+    out = tmp_path / "study"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    rows = list(csv.DictReader(open(out / "runs.csv")))
+    assert sorted(r["status"] for r in rows) == ["done", "done", "failed", "failed"]
+    assert all("do not fit" in r["error"] for r in rows if r["status"] == "failed")
+    agg = list(csv.DictReader(open(out / "aggregate.csv")))
+    assert [float(a["outlet"]) for a in agg] == [2.5, 3.0]
+    assert all(int(a["clogs"]) == 3 for a in agg)
+    for name in ("mean_avalanche", "jamming", "ccdf"):
+        assert (out / f"{name}.png").stat().st_size > 5000
+        assert (out / f"{name}.csv").is_file()
+    finished = _results(out)
+    assert len(finished) == 2
+    # again: nothing finished is recomputed (the failed ones are tried again, and fail again)
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    assert _results(out) == finished
+    assert "| disk | 2.5 | 1 | 3 |" in capsys.readouterr().out
+
+
+def test_killed_sweep_loses_no_finished_run(tmp_path):
+    path = _write(tmp_path, failing_height="20.0")  # four runs that all succeed
+    out = tmp_path / "study"
+    cmd = [sys.executable, "-m", "spheropoly", "sweep", str(path), "--out", str(out),
+           "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True)
+    deadline = time.time() + 300
+    while not _results(out) and time.time() < deadline:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)  # the sweep, its cluster and its workers
+    proc.wait()
+    first = _results(out)
+    assert 1 <= len(first) < 4
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"]) == 0
+    after = _results(out)
+    assert len(after) == 4
+    assert all(after[name] == stamp for name, stamp in first.items())
+
+
+def test_sweep_on_a_scheduler_and_workers_started_by_hand(tmp_path):
+    # what a user with a cluster does: `dask scheduler`, `dask worker ADDRESS` (here two
+    # workers on localhost), then `spheropoly sweep --scheduler ADDRESS`
+    path = _write(tmp_path, failing_height="20.0")
+    out = tmp_path / "study"
+    bindir = Path(sys.executable).parent
+    port = 18786 + os.getpid() % 1000
+    address = f"tcp://127.0.0.1:{port}"
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    procs = [subprocess.Popen([str(bindir / "dask"), "scheduler", "--port", str(port),
+                               "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    try:
+        time.sleep(3)
+        for _ in range(2):
+            procs.append(subprocess.Popen([str(bindir / "dask"), "worker", address,
+                                           "--nthreads", "1", "--no-dashboard"], env=env,
+                                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        assert main(["sweep", str(path), "--out", str(out), "--scheduler", address,
+                     "--quiet"]) == 0
+        assert len(_results(out)) == 4
+    finally:
+        for p in procs[::-1]:
+            p.terminate()
+            p.wait(timeout=30)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[grid]\n\"silo.outlet\" = 3.0\n", r"\[grid.\"silo.outlet\"\]: expected a non-empty list"),
+    ("[grid]\n\"silo.outlett\" = [3.0]\n", r"\[grid.\"silo.outlett\"\]: not a scene field"),
+    ("[grid]\n\"silo.outlet\" = [30.0]\n", r"silo.outlet = 30.0\] \[silo.outlet\]: 30.0 is not "
+                                           r"narrower"),
+    ("[campaign]\nclogs = 0\n[grid]\n\"run.seed\" = [1]\n", r"campaign \[clogs\]"),
+    ("[campaing]\n", r"unknown section \[campaing\]"),
+    ("[grid\n", r"not valid TOML"),
+])
+def test_bad_sweep_files_get_one_line_and_nothing_written(tmp_path, capsys, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    out = tmp_path / "study"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(path) in err
+    import re
+
+    assert re.search(message, err), err
+    assert not out.exists()
+
+
+def test_the_example_sweep_at_smoke_size(tmp_path):
+    # examples/jamming_sweep.toml as shipped (disks and cows, 2 outlets, 2 seeds), one clog
+    # per run: a LocalCluster with two workers in CI
+    example = Path(__file__).parents[1] / "examples" / "jamming_sweep.toml"
+    out = tmp_path / "jamming"
+    assert main(["sweep", str(example), "--out", str(out), "--clogs", "1", "--max-time", "30",
+                 "--quiet"]) == 0
+    rows = list(csv.DictReader(open(out / "runs.csv")))
+    assert len(rows) == 8 and all(r["status"] == "done" for r in rows), rows
+    agg = list(csv.DictReader(open(out / "aggregate.csv")))
+    assert sorted((a["shape"], float(a["outlet"])) for a in agg) == [
+        ("cow", 2.5), ("cow", 3.0), ("disk", 2.5), ("disk", 3.0)]
