@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["RunDirectory"]
+__all__ = ["RunDirectory", "write_csv_atomic"]
 
 
 class RunDirectory:
@@ -113,3 +113,18 @@ def _jsonable(value):
     if isinstance(value, np.ndarray):
         return value.tolist()
     return str(value)
+
+
+def write_csv_atomic(path, rows, fields):
+    """Write dict rows as CSV to ``path`` through a temporary file: a reader (or a killed
+    writer) never sees half a table."""
+    import io as _io
+
+    path = Path(path)
+    buf = _io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(rows)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, path)

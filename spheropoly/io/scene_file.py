@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..errors import ConfigError
 
-__all__ = ["SCHEMA", "load_scene", "resolve_scene", "dump_scene"]
+__all__ = ["SCHEMA", "load_scene", "read_toml", "resolve_scene", "dump_scene"]
 
 _NUM = (int, float)
 
@@ -145,16 +145,22 @@ def resolve_scene(data, source="scene"):
     return out
 
 
+def read_toml(path, what):
+    """The TOML file at ``path`` as a dict; one-line ConfigError if missing or invalid.
+    ``what`` names the kind of file in the message ("scene", "sweep")."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such {what} file")
+    try:
+        return tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+
+
 def load_scene(path):
     """Read and validate a scene TOML file; shape file names become paths relative to it."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such scene file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-    scene = resolve_scene(data, source=str(path))
+    scene = resolve_scene(read_toml(path, "scene"), source=str(path))
     for entry in scene["grains"]["shape"]:
         candidate = path.parent / entry["name"]
         if candidate.suffix and candidate.is_file():

@@ -32,7 +32,6 @@ import io
 import itertools
 import json
 import os
-import tomllib
 import traceback
 from pathlib import Path
 
@@ -40,7 +39,8 @@ import numpy as np
 
 from ..analysis.clogging import jamming_probability, mean_avalanche
 from ..errors import ConfigError
-from ..io.scene_file import SCHEMA, resolve_scene
+from ..io.run_dir import write_csv_atomic
+from ..io.scene_file import SCHEMA, read_toml, resolve_scene
 from .campaign import ClogRules, run_campaign
 
 __all__ = ["load_sweep", "expand", "run_sweep", "JAMMING_N"]
@@ -53,12 +53,7 @@ def load_sweep(path, overrides=None):
     """Read and check a sweep file; returns (base scene, ClogRules, grid, points).
     ``overrides``: ClogRules fields that replace the file's [campaign] (e.g. a smoke run)."""
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such sweep file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    data = read_toml(path, "sweep")
     unknown = set(data) - {"base", "campaign", "grid"}
     if unknown:
         raise ConfigError(f"{path}: unknown section [{sorted(unknown)[0]}]; allowed: [base], "
@@ -221,7 +216,7 @@ def _run_rows(runs, out):
                        sizes=[])
         rows.append(row)
     fields = ["run", *[k for k in rows[0] if k not in ("run", "sizes")]]
-    _write_csv(out / "runs.csv", [{k: r.get(k, "") for k in fields} for r in rows], fields)
+    write_csv_atomic(out / "runs.csv", [{k: r.get(k, "") for k in fields} for r in rows], fields)
     return rows
 
 
@@ -255,15 +250,5 @@ def _aggregate(rows, grid, out):
         agg.append(entry)
     if agg:
         fields = [k for k in agg[0] if k != "sizes"]
-        _write_csv(out / "aggregate.csv", [{k: a[k] for k in fields} for a in agg], fields)
+        write_csv_atomic(out / "aggregate.csv", [{k: a[k] for k in fields} for a in agg], fields)
     return agg
-
-
-def _write_csv(path, rows, fields):
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=fields)
-    writer.writeheader()
-    writer.writerows(rows)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, path)

@@ -7,8 +7,6 @@
 * ``ccdf.png`` / ``.csv``: the avalanche size CCDF P(S ≥ s) of every state point.
 """
 
-import csv
-import io
 import json
 import os
 
@@ -19,19 +17,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..analysis.clogging import avalanche_ccdf, fit_mean_avalanche  # noqa: E402
+from ..io.run_dir import write_csv_atomic  # noqa: E402
 from .silo_plots import COLORS  # noqa: E402
 
 __all__ = ["save_clogging_plots"]
-
-
-def _write_csv(path, rows, fields):
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=fields)
-    writer.writeheader()
-    writer.writerows(rows)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(buf.getvalue())
-    os.replace(tmp, path)
 
 
 def _save(fig, path):
@@ -74,7 +63,7 @@ def save_clogging_plots(aggregate, rows, out, jamming_n=(10, 30, 100)):
     ax.legend(fontsize=8)
     fig.tight_layout()
     _save(fig, out / "mean_avalanche.png")
-    _write_csv(out / "mean_avalanche.csv", table,
+    write_csv_atomic(out / "mean_avalanche.csv", table,
                ["shape", "outlet", "clogs", "mean_avalanche", "mean_avalanche_error"])
     tmp = out / "fits.json.tmp"
     tmp.write_text(json.dumps(fits, indent=2))
@@ -104,7 +93,8 @@ def save_clogging_plots(aggregate, rows, out, jamming_n=(10, 30, 100)):
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     _save(fig, out / "jamming.png")
-    _write_csv(out / "jamming.csv", table, ["shape", "outlet", "N", "J", "low", "high", "clogs"])
+    write_csv_atomic(out / "jamming.csv", table,
+                     ["shape", "outlet", "N", "J", "low", "high", "clogs"])
     # CCDFs
     fig, ax = plt.subplots(figsize=(6, 4.2))
     table = []
@@ -124,5 +114,5 @@ def save_clogging_plots(aggregate, rows, out, jamming_n=(10, 30, 100)):
     ax.legend(fontsize=7)
     fig.tight_layout()
     _save(fig, out / "ccdf.png")
-    _write_csv(out / "ccdf.csv", table, ["shape", "outlet", "s", "ccdf"])
+    write_csv_atomic(out / "ccdf.csv", table, ["shape", "outlet", "s", "ccdf"])
     return fits
