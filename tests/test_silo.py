@@ -197,8 +197,13 @@ def test_example_scene_files_are_valid():
 
     examples = sorted(Path(__file__).parents[1].joinpath("examples").glob("*.toml"))
     assert examples, "examples/ should hold scene files"
+    from spheropoly.studies.sweep import load_sweep
+
     for path in examples:
-        resolve_scene(copy.deepcopy(load_scene(path)))
+        if path.stem.endswith("_sweep"):  # sweep files: a [base] scene and a [grid]
+            load_sweep(path)
+        else:
+            resolve_scene(copy.deepcopy(load_scene(path)))
 
 
 def test_main_job_cli_writes_the_report(tmp_path, capsys):
