@@ -84,6 +84,9 @@ def main(argv=None):
     ap.add_argument("--grains", type=int, default=2000)
     ap.add_argument("--duration", type=float, default=8.0, help="simulated time of the drop")
     ap.add_argument("--chunks", type=int, default=30, help="chunks of 500 settled steps")
+    ap.add_argument("--same-dt", action="store_true",
+                    help="run every version at the first version's Δt = auto (for versions "
+                         "whose Δt rule differs: the kernels on the same trajectory length)")
     args = ap.parse_args(argv)
     versions = args.versions if len(args.versions) > 1 else [args.versions[0], "."]
     CACHE.mkdir(parents=True, exist_ok=True)
@@ -97,6 +100,10 @@ def main(argv=None):
             bench = importlib.import_module(label + ".bench")
             bench.settle_scene(args.shape, n=200).run(steps=20)  # compile or load: not timed
             sims.append(bench.settle_scene(args.shape, n=args.grains))
+        if args.same_dt:  # versions whose Δt = auto differs: compare the kernels at one Δt
+            dt = sims[0].ensure_built().dt
+            for sim in sims[1:]:
+                sim._dt_request = dt  # (not built yet: the build takes it as a given Δt)
         settle = np.zeros(len(sims))
         laps = 0
         while sims[0].time < args.duration:
