@@ -58,7 +58,8 @@ def _write_report(out, results, scene):
                 if r["flow_rate"] == r["flow_rate"] else "—")
         lines.append(f"| {r['shape']} | {r['grains']} | {rate} | {r['packing_fraction']:.3f} | "
                      f"{r['exits']} | {r['temporary_clogs']} | {r['permanent_clog']} | "
-                     f"{r['mean_avalanche']:.1f} | {r['ended_by']} |")
+                     + (f"{r['mean_avalanche']:.1f}" if r["mean_avalanche"] is not None
+                        else "no clog") + f" | {r['ended_by']} |")
     g = scene["silo"]
     header = (f"# Silo comparison\n\nSilo {g['width']:g} wide, {g['height']:g} high, outlet "
               f"{g['outlet']:g} (lengths in grain diameters: every shape has the same area-"

@@ -181,7 +181,9 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
         "temporary_clogs": sum(1 for c in clog_list if not c["permanent"]),
         "permanent_clog": bool(permanent),
         "avalanche_sizes": aval.tolist(),
-        "mean_avalanche": float(aval.mean()) if len(aval) else 0.0,
+        # an avalanche ends at a clog: with none, there is no avalanche size to report (the
+        # exits of an unclogged run are not one), so None ("no clog" in the table)
+        "mean_avalanche": float(aval.mean()) if clog_list else None,
     }
     out.write_summary(summary)
     out.close()

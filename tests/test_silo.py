@@ -158,6 +158,8 @@ def write(tmp_path, text, name="scene.toml"):
     ("[grains]\nshape = 'no_such_grain.svg'\n", r"shape file 'no_such_grain.svg' not found"),
     ("[run]\ndt = 'fast'\n", r"\[run.dt\]: must be 'auto' or a number"),
     ("[silo]\nwidth = 10\n[silo", r"not valid TOML"),
+    ("[run]\nduration = inf\n", r"\[run.duration\]: must be a finite number, got inf"),
+    ("[silo]\noutlet_offset = nan\n", r"\[silo.outlet_offset\]: must be a finite number"),
 ])
 def test_scene_file_errors(tmp_path, text, message):
     with pytest.raises(ConfigError, match=message):
@@ -219,6 +221,12 @@ def test_main_job_cli_writes_the_report(tmp_path, capsys):
     rows = list(csv.DictReader(open(out / "table.csv")))
     assert [r["shape"] for r in rows] == ["disk", "cow"]
     assert all(int(r["grains"]) == 40 for r in rows)
+    # an unclogged run has no avalanche size (its exits are not one avalanche)
+    for r, summary in ((r, json.loads((out / r["shape"] / "summary.json").read_text()))
+                       for r in rows):
+        if not summary["clogs"]:
+            assert summary["mean_avalanche"] is None and r["mean_avalanche"] == ""
+            assert "no clog" in (out / "table.md").read_text()
     assert main(argv) == 2  # a second run into the same folder is refused: nothing overwritten
 
 

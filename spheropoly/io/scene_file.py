@@ -4,6 +4,7 @@ Every bad field gets one line: ``scene.toml [silo.outlet]: must be a number > 0,
 The schema below is the documentation of record (docs/scene-files.md shows an example).
 """
 
+import math
 import tomllib
 from pathlib import Path
 
@@ -74,6 +75,8 @@ def _check_value(where, value, types, check):
     if not ok_type:
         raise ConfigError(f"{where}: expected {_type_name(types)}, got {value!r}")
     if isinstance(value, _NUM) and not isinstance(value, bool):
+        if not math.isfinite(value):  # TOML has inf and nan; no field of a scene takes them
+            raise ConfigError(f"{where}: must be a finite number, got {value!r}")
         if check == "positive" and not value > 0:
             raise ConfigError(f"{where}: must be > 0, got {value!r}")
         if check == "nonnegative" and not value >= 0:
