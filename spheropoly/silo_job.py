@@ -133,7 +133,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
         if t - last_exit >= clog_cfg["permanent_after"]:
             ended_by = "permanent clog (no exit for permanent_after)"
             break
-        if t - last_exit >= clog_cfg["tau"] and _at_rest(silo):
+        if t - last_exit >= clog_cfg["tau"] and silo.kinetic_energy_per_grain() < 1e-3:
             ended_by = "permanent clog (static arch)"
             break
     if bar:
@@ -189,18 +189,6 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
     out.close()
     return {"summary": summary, "times": times, "snapshot": snapshot, "silo": silo,
             "out": out.path}
-
-
-def _at_rest(silo, threshold=1e-3):
-    """Kinetic energy per grain in the silo below threshold × m g d: an arch holds."""
-    sim = silo.sim
-    inside = sim.active.astype(bool) & (sim.positions[:, 1] >= 0.0)
-    if not inside.any():
-        return False
-    v2 = (sim.velocities[inside] ** 2).sum(1)
-    ke = 0.5 * float((sim.masses[inside] * v2).sum())
-    scale = float(sim.masses[inside].mean()) * 9.81 * silo.grains.diameter * inside.sum()
-    return ke < threshold * scale
 
 
 def _snapshot(silo):

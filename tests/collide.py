@@ -62,11 +62,15 @@ def head_on(shape_i, shape_j, model, dt_per_contact=50, speed=1.0, density=1.0, 
 
 
 def largest_energy_error(sim, until, every=20):
-    """Largest |E(t) − E(0)| / E(0) of the total energy (ledger included), sampled every
-    ``every`` steps up to ``until`` [time]."""
+    """(largest |E(t) − E(0)| / E(0) of the total energy, ledger included, and the most
+    grain pairs seen in contact at once), sampled every ``every`` steps up to ``until``
+    [time]. The second tells a test that the bodies did meet: an energy bound on a run
+    without a collision proves nothing."""
     e0 = sim.energy()["total"]
     worst = 0.0
+    touching = 0
     while sim.time < until:
         sim.run(steps=every)
         worst = max(worst, abs(sim.energy()["total"] - e0) / e0)
-    return worst
+        touching = max(touching, sim.contact_count())
+    return worst, touching

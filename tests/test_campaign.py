@@ -14,10 +14,15 @@ NARROW = {"silo": {"width": 12.0, "height": 30.0, "outlet": 2.5},
           "run": {"seed": 3}}
 
 
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def test_local_restarts_give_many_clogs_with_exact_accounting(tmp_path):
     summary = run_campaign(NARROW, tmp_path / "c", ClogRules(clogs=10, max_time=200))
     assert summary["clogs"] == 10 and summary["ended_by"] == "clogs"
-    rows = list(csv.DictReader(open(tmp_path / "c" / "avalanches.csv")))
+    rows = _rows(tmp_path / "c" / "avalanches.csv")
     assert len(rows) == 10
     sizes = [int(r["avalanche"]) for r in rows]
     acc = summary["accounting"]

@@ -54,7 +54,7 @@ def test_exponential_tail_rate_and_error():
     rate = -math.log(1 - 1 / mean)
     pulls = []
     for _ in range(200):
-        fitted, err, n_tail = C.exponential_tail(_geometric(rng, mean, 200), s_min=20)
+        fitted, err, _ = C.exponential_tail(_geometric(rng, mean, 200), s_min=20)
         pulls.append((fitted - rate) / err)
     assert abs(np.mean(pulls)) < 0.25
     assert np.std(pulls) == pytest.approx(1.0, abs=0.15)
@@ -78,9 +78,9 @@ def test_thomas_durian_fit_recovers_its_parameters():
         fit = C.fit_mean_avalanche(d, noisy, errors)
         for name, value in (("a", a), ("b", b)):
             pulls[name].append((fit["params"][name] - value) / fit["errors"][name])
-    for name in pulls:  # unbiased to within a small ln-transform bias, errors honest
-        assert abs(np.mean(pulls[name])) < 0.3
-        assert np.std(pulls[name]) == pytest.approx(1.0, abs=0.2)
+    for name, values in pulls.items():  # unbiased up to a small ln bias, honest errors
+        assert abs(np.mean(values)) < 0.3
+        assert np.std(values) == pytest.approx(1.0, abs=0.2)
     assert fit["dof"] == 3
 
 

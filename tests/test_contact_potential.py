@@ -13,7 +13,6 @@ path; a wrong force shows against central differences of U.
 import itertools
 
 import numpy as np
-
 from contact_probe import LIBRARY, PairProbe, gradient_error, library_shape
 
 PAIRS = list(itertools.combinations_with_replacement(LIBRARY, 2))

@@ -7,11 +7,10 @@ seeded property test over hundreds of binary collisions of the library shapes.
 """
 
 import numpy as np
-
-import spheropoly as sp
-
 from collide import largest_energy_error
 from contact_probe import LIBRARY, library_shape
+
+import spheropoly as sp
 
 
 def _two_cows(dt):
@@ -43,7 +42,7 @@ def test_two_cow_contact_keeps_its_energy():
         e0 = sim.energy()["total"]
         worst = 0.0
         for _ in range(40):
-            sim.advance(int(round(5 * 4.9e-5 / dt)))
+            sim.advance(round(5 * 4.9e-5 / dt))
             worst = max(worst, abs(sim.energy()["total"] - e0) / e0)
         errors.append(worst)
     assert errors[0] < 5e-4
@@ -68,7 +67,7 @@ def _cow_box(dt_factor, seed):
 
 
 def _box_error(dt_factor, seed, duration=20.0):
-    return largest_energy_error(_cow_box(dt_factor, seed), duration, every=500)
+    return largest_energy_error(_cow_box(dt_factor, seed), duration, every=500)[0]
 
 
 def test_thirty_cows_in_an_elastic_box_conserve_energy():

@@ -10,12 +10,11 @@ import math
 
 import numpy as np
 import pytest
+from collide import largest_energy_error
+from contact_probe import PairProbe
 
 import spheropoly as sp
 from spheropoly.errors import ConfigError, SimulationError
-
-from collide import largest_energy_error
-from contact_probe import PairProbe
 
 ELASTIC = sp.ContactModel(normal="spring", tangential="none", kn=1e5)
 
@@ -131,7 +130,8 @@ def test_dt_above_the_shape_bound_is_refused_and_at_the_bound_runs():
     sim = _free(dt=0.99 * limit)  # 10 steps per collision: stable, energy within a few %
     sim.add_grain(cow, (-0.9, 0.0), velocity=(0.5, 0.0), omega=1.0)
     sim.add_grain(cow, (0.9, 0.05), angle=2.0, velocity=(-0.5, 0.0))
-    assert largest_energy_error(sim, 1.0) < 0.05
+    error, touching = largest_energy_error(sim, 1.0, every=2)  # 10 steps per collision
+    assert error < 0.05 and touching > 0
 
 
 def test_auto_dt_gives_a_corner_the_steps_of_a_disk():
@@ -190,8 +190,8 @@ def test_near_sharp_triangles_collide_elastically():
     sim = _free(sp.ContactModel(normal="spring", kn=1e6))
     sim.add_grain(tri, (-0.507, 0.0), angle=-math.pi / 2, velocity=(0.1, 0.0), omega=0.05)
     sim.add_grain(tri, (0.507, 0.02), angle=math.pi / 2, velocity=(-0.1, 0.0))
-    assert largest_energy_error(sim, 0.3) < 5e-3
-    assert _kinetic(sim) > 0  # and they did meet: the momentum changed
+    error, touching = largest_energy_error(sim, 0.3)
+    assert error < 5e-3 and touching > 0
     assert sim.velocities[0, 0] < 0.1 - 1e-3
 
 
@@ -235,7 +235,8 @@ def test_sliver_collides_like_its_mass_properties_say():
     sim.add_grain(sliver, (0.0, 0.0), omega=3.0)
     sim.add_grain(sp.shapes.disk(0.3), (0.4, 0.6), velocity=(0.0, -0.5))
     p0 = (sim.masses[:, None] * sim.velocities).sum(0)
-    assert largest_energy_error(sim, 2.0) < 5e-3
+    error, touching = largest_energy_error(sim, 2.0)
+    assert error < 5e-3 and touching > 0
     p1 = (sim.masses[:, None] * sim.velocities).sum(0)
     assert np.abs(p1 - p0).max() < 1e-12
     assert abs(sim.velocities[1, 1] + 0.5) > 1e-3  # they met
@@ -247,7 +248,8 @@ def test_long_thin_pills_spinning_into_each_other():
     sim = _free(sp.ContactModel(normal="spring", kn=1e5))
     sim.add_grain(pill, (0.0, 0.0), omega=2.0)
     sim.add_grain(pill, (5.5, 5.5), angle=1.0, velocity=(-0.3, -0.3), omega=-1.0)
-    assert largest_energy_error(sim, 3.0) < 5e-3
+    error, touching = largest_energy_error(sim, 3.0)
+    assert error < 5e-3 and touching > 0
 
 
 def test_vertex_exactly_at_the_reach_and_exactly_on_the_edge():
@@ -270,7 +272,7 @@ def test_parallel_edges_sliding_past_each_others_ends():
     y = 1.0 + 0.1 - 0.005
     forces = []
     for x in np.arange(0.5, 1.2, 1e-4):
-        energy, f, code = probe.evaluate([0, 0, 0, x, y, 0])
+        _, f, code = probe.evaluate([0, 0, 0, x, y, 0])
         assert code == 0
         forces.append(f[3:])
     step_change = np.abs(np.diff(np.array(forces), axis=0)).max(axis=0)
@@ -284,7 +286,8 @@ def test_corner_into_a_notch_of_a_cow_conserves_energy():
     sim = _free()
     sim.add_grain(cow, (0.0, 0.0))
     sim.add_grain(tri, (0.0, -1.1), angle=0.0, velocity=(0.0, 0.8), omega=0.5)  # between legs
-    assert largest_energy_error(sim, 2.0) < 5e-3
+    error, touching = largest_energy_error(sim, 2.0)
+    assert error < 5e-3 and touching > 0
 
 
 def test_interlocking_crosses_and_stars_conserve_energy():
@@ -293,7 +296,8 @@ def test_interlocking_crosses_and_stars_conserve_energy():
     sim.add_grain(cross, (0.0, 0.0), omega=4.0)
     sim.add_grain(star, (1.45, 0.1), angle=0.3, velocity=(-0.4, 0.0), omega=-3.0)
     sim.add_grain(cross, (0.2, 1.3), angle=0.7, velocity=(0.0, -0.4), omega=2.0)
-    assert largest_energy_error(sim, 4.0) < 5e-3
+    error, touching = largest_energy_error(sim, 4.0)
+    assert error < 5e-3 and touching > 0
 
 
 # ---- piles --------------------------------------------------------------------------------
@@ -341,8 +345,12 @@ def test_mixed_pile_of_a_thousand_grains_rests_without_energy_creep():
     # nearly at rest (a few disks still roll on the floor: no rolling resistance), and over
     # the hold the motion only dies down, while the energy ledger (kinetic + elastic +
     # potential + dissipated) stays put: measured 2.3e-6 of the weight scale over the unit,
-    # against ~1e-3 per contact term switching at a finite overlap (thousands of contacts)
-    motion = lambda e: e["kinetic"] + e["rotational"]  # noqa: E731
+    # against ½k_nδ² ≈ 1e-3 (an estimate at this load) for every contact term that would
+    # switch at a finite overlap, among thousands of contacts
+
+    def motion(e):
+        return e["kinetic"] + e["rotational"]
+
     assert motion(rest) < 1e-3 * scale
     assert motion(held) <= motion(rest)
     assert abs(held["total"] - rest["total"]) < 1e-5 * scale

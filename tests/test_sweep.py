@@ -28,6 +28,11 @@ max_time = 60.0
 """
 
 
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def _write(tmp_path, failing_height="4.0"):
     path = tmp_path / "sweep.toml"
     path.write_text(SWEEP % failing_height)
@@ -44,10 +49,10 @@ def test_sweep_runs_records_failures_and_skips_finished_runs(tmp_path, capsys):
     path = _write(tmp_path)
     out = tmp_path / "study"
     assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"]) == 0
-    rows = list(csv.DictReader(open(out / "runs.csv")))
+    rows = _rows(out / "runs.csv")
     assert sorted(r["status"] for r in rows) == ["done", "done", "failed", "failed"]
     assert all("do not fit" in r["error"] for r in rows if r["status"] == "failed")
-    agg = list(csv.DictReader(open(out / "aggregate.csv")))
+    agg = _rows(out / "aggregate.csv")
     assert [float(a["outlet"]) for a in agg] == [2.5, 3.0]
     assert all(int(a["clogs"]) == 3 for a in agg)
     for name in ("mean_avalanche", "jamming", "ccdf"):
@@ -110,8 +115,8 @@ def test_sweep_on_a_scheduler_and_workers_started_by_hand(tmp_path):
 @pytest.mark.parametrize("text, message", [
     ("[grid]\n\"silo.outlet\" = 3.0\n", r"\[grid.\"silo.outlet\"\]: expected a non-empty list"),
     ("[grid]\n\"silo.outlett\" = [3.0]\n", r"\[grid.\"silo.outlett\"\]: not a scene field"),
-    ("[grid]\n\"silo.outlet\" = [30.0]\n", r"silo.outlet = 30.0\] \[silo.outlet\]: 30.0 is not "
-                                           r"narrower"),
+    ("[grid]\n\"silo.outlet\" = [30.0]\n",
+     r"silo.outlet = 30.0\] \[silo.outlet\]: 30.0 is not narrower"),
     ("[campaign]\nclogs = 0\n[grid]\n\"run.seed\" = [1]\n", r"campaign \[clogs\]"),
     ("[campaing]\n", r"unknown section \[campaing\]"),
     ("[grid\n", r"not valid TOML"),
@@ -136,8 +141,8 @@ def test_the_example_sweep_at_smoke_size(tmp_path):
     out = tmp_path / "jamming"
     assert main(["sweep", str(example), "--out", str(out), "--clogs", "1", "--max-time", "30",
                  "--quiet"]) == 0
-    rows = list(csv.DictReader(open(out / "runs.csv")))
+    rows = _rows(out / "runs.csv")
     assert len(rows) == 8 and all(r["status"] == "done" for r in rows), rows
-    agg = list(csv.DictReader(open(out / "aggregate.csv")))
+    agg = _rows(out / "aggregate.csv")
     assert sorted((a["shape"], float(a["outlet"])) for a in agg) == [
         ("cow", 2.5), ("cow", 3.0), ("disk", 2.5), ("disk", 3.0)]

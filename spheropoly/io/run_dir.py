@@ -23,7 +23,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["RunDirectory", "write_csv_atomic"]
+__all__ = ["RunDirectory", "write_csv_atomic", "write_text_atomic"]
 
 
 class RunDirectory:
@@ -41,9 +41,7 @@ class RunDirectory:
         self._exits = None
 
     def write_text(self, name, text):
-        tmp = self.path / (name + ".tmp")
-        tmp.write_text(text)
-        os.replace(tmp, self.path / name)
+        write_text_atomic(self.path / name, text)
 
     def write_summary(self, summary):
         self.write_text("summary.json", json.dumps(summary, indent=2, default=_jsonable))
@@ -125,6 +123,12 @@ def write_csv_atomic(path, rows, fields):
     writer = csv.DictWriter(buf, fieldnames=fields)
     writer.writeheader()
     writer.writerows(rows)
+    write_text_atomic(path, buf.getvalue())
+
+
+def write_text_atomic(path, text):
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(buf.getvalue())
+    tmp.write_text(text)
     os.replace(tmp, path)

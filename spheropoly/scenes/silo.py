@@ -353,6 +353,19 @@ class Silo:
         self.recycle()
         return len(ids)
 
+    def kinetic_energy_per_grain(self):
+        """Kinetic energy (translation and rotation) per grain in the silo over m g d, with m
+        the mean mass there [-]; ∞ if the silo is empty. Below ~1e-3 an arch holds."""
+        sim = self.sim
+        inside = sim.active.astype(bool) & (sim.positions[:, 1] >= 0.0)
+        if not inside.any():
+            return math.inf
+        m = sim.masses[inside]
+        ke = 0.5 * float((m * (sim.velocities[inside] ** 2).sum(1)).sum()
+                         + (sim.inertias[inside] * sim.omegas[inside] ** 2).sum())
+        g = float(np.hypot(*sim.gravity))
+        return ke / (float(m.mean()) * g * self.grains.diameter * inside.sum())
+
     def in_silo(self):
         """Active grains whose centre is above the outlet plane."""
         return int((self.sim.active.astype(bool) & (self.sim.positions[:, 1] >= 0.0)).sum())

@@ -19,11 +19,8 @@ replaced atomically), so a killed campaign keeps every finished avalanche.
 Times in the scene's unit [time]; sizes in grains.
 """
 
-import csv
-import io
 import json
 import math
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -33,6 +30,7 @@ import numpy as np
 from .. import __version__
 from ..analysis.clogging import jamming_probability, mean_avalanche
 from ..errors import ConfigError
+from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import resolve_scene
 from ..silo_job import build_silo
 
@@ -68,25 +66,6 @@ class ClogRules:
             raise ConfigError(f"{source} [check_every]: {self.check_every} exceeds rest_time "
                               f"{self.rest_time}; check at least once per rest_time")
         return self
-
-
-def _kinetic_per_grain(silo):
-    """Kinetic energy per grain in the silo over m g d [-] (∞ if the silo is empty)."""
-    sim = silo.sim
-    inside = sim.active.astype(bool) & (sim.positions[:, 1] >= 0.0)
-    if not inside.any():
-        return math.inf
-    m = sim.masses[inside]
-    ke = 0.5 * float((m * (sim.velocities[inside] ** 2).sum(1)).sum()
-                     + (sim.inertias[inside] * sim.omegas[inside] ** 2).sum())
-    return ke / (float(m.mean()) * float(np.abs(sim.gravity[1])) * silo.grains.diameter
-                 * inside.sum())
-
-
-def _replace(path, text):
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False):
@@ -139,7 +118,7 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False)
                 rest_clock = 0.0
             else:
                 rest_clock = rest_clock + rules.check_every if (
-                    _kinetic_per_grain(silo) < rules.rest_energy) else 0.0
+                    silo.kinetic_energy_per_grain() < rules.rest_energy) else 0.0
             if discharge_time + (sim.time - silo.t_open) > rules.max_time:
                 ended_by = "max_time"
                 break
@@ -189,13 +168,9 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False)
 def _write(out, scene, rules, records, temporary, silo, silos, discharge_time, ended_by,
            wall_start, kernel, sim):
     """(Re)write avalanches.csv and campaign.json from everything recorded so far."""
-    buf = io.StringIO()
-    fields = ["clog", "silo", "avalanche", "avalanche_start", "clog_start", "detected",
-              "avalanche_duration", "flow_rate", "by", "arch_grains"]
-    writer = csv.DictWriter(buf, fieldnames=fields)
-    writer.writeheader()
-    writer.writerows(records)
-    _replace(out / "avalanches.csv", buf.getvalue())
+    write_csv_atomic(out / "avalanches.csv", records,
+                     ["clog", "silo", "avalanche", "avalanche_start", "clog_start", "detected",
+                      "avalanche_duration", "flow_rate", "by", "arch_grains"])
     sizes = np.array([r["avalanche"] for r in records], dtype=float)
     mean, err, n = mean_avalanche(sizes)
     seconds = time.perf_counter() - wall_start
@@ -219,6 +194,6 @@ def _write(out, scene, rules, records, temporary, silo, silos, discharge_time, e
                     "wall_seconds_per_clog": seconds / len(records) if records else None},
         "dt": silo.sim.dt,
     }
-    _replace(out / "campaign.json", json.dumps(summary, indent=2, default=float))
+    write_text_atomic(out / "campaign.json", json.dumps(summary, indent=2, default=float))
     return summary
 

@@ -31,7 +31,6 @@ import hashlib
 import io
 import itertools
 import json
-import os
 import traceback
 from pathlib import Path
 
@@ -39,7 +38,7 @@ import numpy as np
 
 from ..analysis.clogging import jamming_probability, mean_avalanche
 from ..errors import ConfigError
-from ..io.run_dir import write_csv_atomic
+from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import SCHEMA, read_toml, resolve_scene
 from .campaign import ClogRules, run_campaign
 
@@ -56,14 +55,14 @@ def load_sweep(path, overrides=None):
     data = read_toml(path, "sweep")
     unknown = set(data) - {"base", "campaign", "grid"}
     if unknown:
-        raise ConfigError(f"{path}: unknown section [{sorted(unknown)[0]}]; allowed: [base], "
+        raise ConfigError(f"{path}: unknown section [{min(unknown)}]; allowed: [base], "
                           "[campaign], [grid]")
     base = data.get("base", {})
     fields = set(ClogRules.__dataclass_fields__)
     given = data.get("campaign", {})
     bad = set(given) - fields
     if bad:
-        raise ConfigError(f"{path} [campaign.{sorted(bad)[0]}]: unknown key; allowed: "
+        raise ConfigError(f"{path} [campaign.{min(bad)}]: unknown key; allowed: "
                           + ", ".join(sorted(fields)))
     given = {**given, **{k: v for k, v in (overrides or {}).items() if v is not None}}
     rules = ClogRules(**given).check(source=f"{path}: campaign")
@@ -120,14 +119,12 @@ def _task(scene, rules_dict, run_dir):
     run_dir = Path(run_dir)
     try:
         summary = run_campaign(scene, run_dir, ClogRules(**rules_dict), overwrite=True)
-    except Exception as exc:  # recorded, the sweep goes on
+    except Exception as exc:  # noqa: BLE001 — any failure of one run is recorded; the rest go on
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "error.txt").write_text(f"{type(exc).__name__}: {exc}\n\n"
                                            + traceback.format_exc())
         return {"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
-    tmp = run_dir / "result.json.tmp"
-    tmp.write_text(json.dumps(summary, default=float))
-    os.replace(tmp, run_dir / "result.json")
+    write_text_atomic(run_dir / "result.json", json.dumps(summary, default=float))
     (run_dir / "error.txt").unlink(missing_ok=True)
     return {"status": "done"}
 
@@ -135,7 +132,7 @@ def _task(scene, rules_dict, run_dir):
 def run_sweep(sweep_path, out_dir, *, workers=2, scheduler=None, progress=True,
               overrides=None):
     """Run (or finish) a sweep; returns the aggregate rows. See the module docstring."""
-    base, rules, grid, points = load_sweep(sweep_path, overrides)
+    _, rules, grid, points = load_sweep(sweep_path, overrides)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder; pick another path")

@@ -13,12 +13,12 @@ import os
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from ..analysis.clogging import avalanche_ccdf, fit_mean_avalanche  # noqa: E402
-from ..io.run_dir import write_csv_atomic  # noqa: E402
-from .silo_plots import COLORS  # noqa: E402
+from ..analysis.clogging import avalanche_ccdf, fit_mean_avalanche
+from ..io.run_dir import write_csv_atomic, write_text_atomic
+from .silo_plots import COLORS
 
 __all__ = ["save_clogging_plots"]
 
@@ -30,6 +30,12 @@ def _save(fig, path):
     os.replace(tmp, path)
 
 
+def _points(aggregate, shape):
+    """A shape's state points, by outlet, and their outlets [grain diameters]."""
+    pts = sorted((a for a in aggregate if a["shape"] == shape), key=lambda a: a["outlet"])
+    return pts, np.array([a["outlet"] for a in pts], float)
+
+
 def save_clogging_plots(aggregate, rows, out, jamming_n=(10, 30, 100)):
     """Write the three plots and their CSVs into ``out``; returns the fits per shape."""
     shapes = list(dict.fromkeys(a["shape"] for a in aggregate))
@@ -38,8 +44,7 @@ def save_clogging_plots(aggregate, rows, out, jamming_n=(10, 30, 100)):
     fig, ax = plt.subplots(figsize=(6, 4.2))
     table = []
     for k, shape in enumerate(shapes):
-        pts = sorted((a for a in aggregate if a["shape"] == shape), key=lambda a: a["outlet"])
-        d = np.array([a["outlet"] for a in pts], float)
+        pts, d = _points(aggregate, shape)
         m = np.array([a["mean_avalanche"] for a in pts], float)
         e = np.array([a["mean_avalanche_error"] for a in pts], float)
         colour = COLORS[k % len(COLORS)]
@@ -65,16 +70,13 @@ def save_clogging_plots(aggregate, rows, out, jamming_n=(10, 30, 100)):
     _save(fig, out / "mean_avalanche.png")
     write_csv_atomic(out / "mean_avalanche.csv", table,
                ["shape", "outlet", "clogs", "mean_avalanche", "mean_avalanche_error"])
-    tmp = out / "fits.json.tmp"
-    tmp.write_text(json.dumps(fits, indent=2))
-    os.replace(tmp, out / "fits.json")
+    write_text_atomic(out / "fits.json", json.dumps(fits, indent=2))
     # J_N(D)
     fig, ax = plt.subplots(figsize=(6, 4.2))
     table = []
     styles = ["o-", "s--", "^:"]
     for k, shape in enumerate(shapes):
-        pts = sorted((a for a in aggregate if a["shape"] == shape), key=lambda a: a["outlet"])
-        d = np.array([a["outlet"] for a in pts], float)
+        pts, d = _points(aggregate, shape)
         for q, n in enumerate(jamming_n):
             j = np.array([a[f"J_{n}"] for a in pts], float)
             lo = np.array([a[f"J_{n}_low"] for a in pts], float)
