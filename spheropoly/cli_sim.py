@@ -1,8 +1,6 @@
 """CLI commands that run simulations: ``run``, ``silo`` and ``bench``."""
 
 import copy
-import csv
-import json
 from pathlib import Path
 
 from .errors import ConfigError
@@ -26,52 +24,6 @@ def _cmd_run(args):
     return 0
 
 
-def _report_table(results):
-    rows = []
-    for r in results:
-        s = r["summary"]
-        q = s["flow_rate"]
-        rows.append({
-            "shape": s["label"], "grains": s["accounting"]["inserted"],
-            "flow_rate": q["rate"], "flow_rate_error": q["error"],
-            "packing_fraction": s["packing_fraction"], "exits": s["exits"],
-            "temporary_clogs": s["temporary_clogs"], "permanent_clog": s["permanent_clog"],
-            "mean_avalanche": s["mean_avalanche"], "ended_by": s["ended_by"],
-            "kernel_seconds": s["timings"]["kernel_seconds"],
-        })
-    return rows
-
-
-def _write_report(out, results, scene):
-    from .viz.silo_plots import save_discharge_curves, save_snapshots
-
-    rows = _report_table(results)
-    with open(out / "table.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    lines = ["| shape | grains | flow rate [grains/time] | packing fraction | exits | "
-             "temporary clogs | permanent clog | mean avalanche | ended by |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        rate = (f"{r['flow_rate']:.3g} ± {r['flow_rate_error']:.2g}"
-                if r["flow_rate"] == r["flow_rate"] else "—")
-        lines.append(f"| {r['shape']} | {r['grains']} | {rate} | {r['packing_fraction']:.3f} | "
-                     f"{r['exits']} | {r['temporary_clogs']} | {r['permanent_clog']} | "
-                     + (f"{r['mean_avalanche']:.1f}" if r["mean_avalanche"] is not None
-                        else "no clog") + f" | {r['ended_by']} |")
-    g = scene["silo"]
-    header = (f"# Silo comparison\n\nSilo {g['width']:g} wide, {g['height']:g} high, outlet "
-              f"{g['outlet']:g} (lengths in grain diameters: every shape has the same area-"
-              f"equivalent diameter 1 ± {scene['grains']['dispersion']:g}, and the same "
-              f"count).\n\n")
-    (out / "table.md").write_text(header + "\n".join(lines) + "\n\n![discharge](discharge.png)"
-                                  "\n\n![snapshots](snapshots.png)\n")
-    save_discharge_curves(results, out / "discharge.png")
-    save_snapshots(results, out / "snapshots.png")
-    return rows
-
-
 def _fresh_folder(base):
     """``base``, or ``base-2``, ``base-3``, … : the first that does not hold anything yet."""
     candidate, k = Path(base), 1
@@ -82,39 +34,32 @@ def _fresh_folder(base):
 
 
 def _cmd_silo(args):
-    from .io.run_dir import RunDirectory
-    from .io.scene_file import resolve_scene
-    from .silo_job import DEFAULT_SILO, check_shapes_exist, run_silo
+    from .studies.silo_comparison import (DEFAULT_CLOGS, DEFAULT_OUTLETS, DEFAULT_SCENE,
+                                          run_comparison)
 
-    shapes = args.shape or ["disk", "cow"]
-    check_shapes_exist(shapes)
-    scene = copy.deepcopy(DEFAULT_SILO)
-    for key, value in (("outlet", args.outlet), ("width", args.width)):
-        if value is not None:
-            scene["silo"][key] = value
+    scene = copy.deepcopy(DEFAULT_SCENE)
+    if args.width is not None:
+        scene["silo"]["width"] = args.width
     if args.count is not None:
         scene["grains"]["count"] = args.count
-    if args.duration is not None:
-        scene["run"]["duration"] = args.duration
     if args.seed is not None:
         scene["run"]["seed"] = args.seed
-    resolve_scene(scene, source="spheropoly silo")  # every option checked before any work
+    if args.workers < 1:
+        raise ConfigError(f"--workers {args.workers}: give a whole number ≥ 1")
+    if args.out is None and (args.resume or args.overwrite):
+        raise ConfigError("--resume/--overwrite: name the report folder with --out")
     out = Path(args.out) if args.out else _fresh_folder("silo-report")
-    report = RunDirectory(out, overwrite=args.overwrite)  # refuses a non-empty folder
-    results = []
-    for name in shapes:
-        one = copy.deepcopy(scene)
-        one["grains"]["shape"] = name
-        label = Path(name).stem
-        results.append(run_silo(one, report.path / label, label=label,
-                                progress=not args.quiet))
-    rows = _write_report(report.path, results, resolve_scene(scene))
-    (report.path / "comparison.json").write_text(json.dumps(rows, indent=2))
+    _, table = run_comparison(out, shapes=args.shape or ["disk", "cow"],
+                              outlets=args.outlet or list(DEFAULT_OUTLETS),
+                              clogs=DEFAULT_CLOGS if args.clogs is None else args.clogs,
+                              max_time=args.max_time, scene=scene, workers=args.workers,
+                              progress=not args.quiet, resume=args.resume,
+                              overwrite=args.overwrite)
     print()
-    print((report.path / "table.md").read_text().split("\n\n![")[0])
-    print(f"\nreport: {report.path}/table.md, table.csv, discharge.png, snapshots.png; "
-          "one run directory per shape: " + ", ".join(f"{report.path}/{Path(n).stem}/"
-                                                      for n in shapes))
+    print(table)
+    print(f"report: {out}/table.md, table.csv, clogs.png, discharge.png, ccdf.png, "
+          f"mean_avalanche.png, jamming.png; one campaign folder per shape and outlet in "
+          f"{out}/runs/")
     return 0
 
 
@@ -177,18 +122,28 @@ def add_commands(sub):
     run.add_argument("--quiet", action="store_true", help="no progress bars")
     run.set_defaults(func=_cmd_run)
 
-    silo = sub.add_parser("silo", help="disk-vs-cow silo comparison (embedded default scene)")
+    silo = sub.add_parser("silo", help="disks against cows (or any shapes) in a silo that "
+                                        "clogs: clogging campaigns with local restarts")
     silo.add_argument("--shape", action="append",
                       help="a shape to compare (repeat; default: disk and cow); library name "
                            "or outline file")
-    silo.add_argument("--outlet", type=float, help="outlet width [grain diameters]")
-    silo.add_argument("--width", type=float, help="silo width [grain diameters]")
-    silo.add_argument("--count", type=int, help="grains per silo")
-    silo.add_argument("--duration", type=float, help="discharge time after opening")
-    silo.add_argument("--seed", type=int, help="random seed")
+    silo.add_argument("--outlet", type=float, action="append",
+                      help="an outlet width [grain diameters] (repeat; default: 2.5 3.0 3.5)")
+    silo.add_argument("--clogs", type=int, help="permanent clogs per shape and outlet "
+                                                "(default 10; 100+ for a paper)")
+    silo.add_argument("--max-time", type=float, default=150.0,
+                      help="discharge time budget per campaign (default 150)")
+    silo.add_argument("--width", type=float, help="silo width [grain diameters] (default 12)")
+    silo.add_argument("--count", type=int, help="grains per silo (default 200)")
+    silo.add_argument("--seed", type=int, help="random seed (default 1)")
+    silo.add_argument("--workers", type=int, default=2,
+                      help="campaigns run at once, one core each (default 2)")
     silo.add_argument("--out", help="report folder (default: silo-report, or silo-report-2, … "
-                                    "if that is taken; an existing run is never overwritten)")
-    silo.add_argument("--overwrite", action="store_true", help="reuse a non-empty --out")
+                                    "if that is taken; an existing report is never overwritten)")
+    silo.add_argument("--resume", action="store_true",
+                      help="continue the report in --out (more clogs, more shapes or outlets)")
+    silo.add_argument("--overwrite", action="store_true",
+                      help="replace the report in --out")
     silo.add_argument("--quiet", action="store_true", help="no progress bars")
     silo.set_defaults(func=_cmd_silo)
 

@@ -93,3 +93,28 @@ def test_power_law_fit_recovers_the_critical_outlet():
     assert fit["chi2"] < 1e-6
     with pytest.raises(ValueError, match="unknown model"):
         C.fit_mean_avalanche(d, truth, truth, model="cubic")
+
+
+def test_pooled_flow_rate_recovers_a_poisson_rate_and_its_error():
+    """Avalanches of Poisson exits at rate 7 per time unit, geometric sizes: the pooled rate
+    is unbiased and its standard error has the spread it claims (z-scores of 400 studies)."""
+    rng = np.random.default_rng(11)
+    z = []
+    for _ in range(400):
+        sizes = rng.geometric(1 / 40, size=30)
+        durations = np.array([rng.exponential(1 / 7.0, size=max(s - 1, 0)).sum()
+                              for s in sizes])
+        q, err, k = C.pooled_flow_rate(sizes, durations)
+        assert k == int((sizes >= 2).sum())
+        z.append((q - 7.0) / err)
+    z = np.array(z)
+    assert abs(z.mean()) < 0.2  # unbiased to 0.2 of its error
+    assert 0.85 < z.std() < 1.15  # the error means what it says
+
+
+def test_pooled_flow_rate_weighs_avalanches_by_their_length():
+    # a 3-grain avalanche in 1 time unit and a 301-grain one in 100: rate 302/101, not the
+    # mean of 2 and 3
+    q, err, k = C.pooled_flow_rate([3, 301], [1.0, 100.0])
+    assert q == pytest.approx(302 / 101) and k == 2
+    assert np.isnan(C.pooled_flow_rate([1, 5], [0.0, 2.0])[1])  # one usable avalanche: no error

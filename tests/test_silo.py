@@ -208,26 +208,59 @@ def test_example_scene_files_are_valid():
             resolve_scene(copy.deepcopy(load_scene(path)))
 
 
-def test_main_job_cli_writes_the_report(tmp_path, capsys):
+def test_main_job_compares_clogging_of_disks_and_cows(tmp_path, capsys):
+    """The main job at smoke size: two shapes × two outlets, two clogs each, on a local
+    cluster; then continued to three clogs (the finished clogs are kept, not rerun)."""
     out = tmp_path / "report"
-    argv = ["silo", "--count", "40", "--width", "12", "--outlet", "6", "--duration", "1.0",
-            "--out", str(out), "--quiet"]
+    argv = ["silo", "--count", "120", "--width", "10", "--outlet", "2.4", "--outlet", "2.8",
+            "--clogs", "2", "--out", str(out), "--quiet"]
     assert main(argv) == 0
     printed = capsys.readouterr().out
-    assert "| disk |" in printed and "| cow |" in printed and str(out) in printed
-    for name in ("table.md", "table.csv", "discharge.png", "snapshots.png", "comparison.json",
-                 "disk/summary.json", "cow/exits.csv", "cow/trajectory.h5"):
+    assert "| disk | 2.4 | 2 |" in printed and "| cow | 2.8 | 2 |" in printed
+    for name in ("table.md", "table.csv", "clogs.png", "discharge.png", "ccdf.png",
+                 "ccdf.csv", "mean_avalanche.png", "jamming.png", "runs.csv", "aggregate.csv",
+                 "comparison.json"):
         assert (out / name).is_file(), name
     rows = list(csv.DictReader(open(out / "table.csv")))
-    assert [r["shape"] for r in rows] == ["disk", "cow"]
-    assert all(int(r["grains"]) == 40 for r in rows)
-    # an unclogged run has no avalanche size (its exits are not one avalanche)
-    for r, summary in ((r, json.loads((out / r["shape"] / "summary.json").read_text()))
-                       for r in rows):
-        if not summary["clogs"]:
-            assert summary["mean_avalanche"] is None and r["mean_avalanche"] == ""
-            assert "no clog" in (out / "table.md").read_text()
-    assert main(argv) == 2  # a second run into the same folder is refused: nothing overwritten
+    assert [(r["shape"], float(r["outlet"])) for r in rows] == [  # shapes in the order asked
+        ("disk", 2.4), ("disk", 2.8), ("cow", 2.4), ("cow", 2.8)]
+    for r in rows:
+        runs = [d for d in (out / "runs").iterdir()
+                if d.name.startswith(f"{r['shape']}-outlet{float(r['outlet']):g}-")]
+        assert len(runs) == 1
+        sizes = [int(a["avalanche"]) for a in csv.DictReader(open(runs[0] / "avalanches.csv"))]
+        exits = list(csv.DictReader(open(runs[0] / "exits.csv")))
+        assert int(r["clogs"]) == len(sizes) == 2
+        assert sum(sizes) == len(exits)  # every exit in exactly one avalanche
+        assert float(r["mean_avalanche"]) == pytest.approx(sum(sizes) / 2)
+        assert 0 <= float(r["J_10_low"]) <= float(r["J_10"]) <= float(r["J_10_high"]) <= 1
+        assert (runs[0] / "first_clog.npz").is_file()
+    first = {d.name: (d / "avalanches.csv").read_text() for d in (out / "runs").iterdir()}
+    assert main(argv) == 2  # the same folder again without --resume: refused, nothing touched
+    assert "--resume" in capsys.readouterr().err
+    assert main(argv[:-5] + ["--clogs", "3", "--out", str(out), "--quiet", "--resume"]) == 0
+    rows = list(csv.DictReader(open(out / "table.csv")))
+    assert all(int(r["clogs"]) == 3 for r in rows)
+    for name, text in first.items():  # continued, not rerun
+        assert (out / "runs" / name / "avalanches.csv").read_text().startswith(text)
+
+
+def test_main_job_refuses_bad_options_before_writing(tmp_path, capsys):
+    out = tmp_path / "report"
+    for argv, message in (
+            (["--outlet", "0.5"], "can never pass an outlet of 0.5"),
+            (["--clogs", "0"], "[clogs]: must be a whole number ≥ 1"),
+            (["--shape", "nosuch"], "--shape nosuch"),
+            (["--max-time", "inf"], "[max_time]: must be a finite number > 0"),
+            (["--workers", "0"], "--workers 0")):
+        assert main(["silo", *argv, "--out", str(out), "--quiet"]) == 2, argv
+        assert message in capsys.readouterr().err, argv
+        assert not out.exists(), argv
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(["silo", "--out", str(out), "--overwrite", "--quiet"]) == 2
+    assert "not a silo report" in capsys.readouterr().err
+    assert (out / "notes.txt").read_text() == "mine"
 
 
 def test_skipping_far_features_changes_nothing_at_the_outlet():

@@ -12,6 +12,10 @@ local restarts gives one per clog). The quantities of a jamming study:
 * J_N(D) = P(s < N), the probability that an outlet D clogs before N grains pass (To, Lai &
   Pak, PRL 86 (2001) 71), with a Wilson score interval (Wilson, JASA 22 (1927) 209): a binomial
   interval that keeps its coverage for small counts and for J near 0 or 1;
+* the flow rate between clogs, pooled over avalanches: Q = Σ(s_i − 1)/ΣT_i (the s_i − 1
+  intervals between the exits of avalanche i fill its duration T_i; a mean of per-avalanche
+  rates would weigh a 3-grain avalanche like a 300-grain one), with the standard error of a
+  ratio estimator over independent avalanches (Cochran, Sampling Techniques, 1977, §6.3);
 * ⟨s⟩(D) fitted with ln⟨s⟩ = a + b D² (Thomas & Durian, PRL 114 (2015) 178001: no critical
   outlet) or with the power law ⟨s⟩ = C (D_c − D)^{−γ} (Zuriguel et al. 2005: a critical
   outlet D_c), weighted by the errors of ⟨s⟩ (scipy.optimize.curve_fit).
@@ -25,7 +29,7 @@ import numpy as np
 from scipy import optimize, stats
 
 __all__ = ["mean_avalanche", "avalanche_ccdf", "exponential_tail", "jamming_probability",
-           "wilson_interval", "fit_mean_avalanche"]
+           "wilson_interval", "fit_mean_avalanche", "pooled_flow_rate"]
 
 
 def _sizes(sizes):
@@ -139,3 +143,24 @@ def fit_mean_avalanche(outlets, means, errors, model="thomas-durian"):
     return {"model": model, "params": dict(zip(names, map(float, values))),
             "errors": dict(zip(names, map(float, errs))), "chi2": chi2, "dof": dof,
             "p_value": float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan")}
+
+
+def pooled_flow_rate(sizes, durations):
+    """Flow rate between clogs [grains/time] pooled over avalanches of ``sizes`` grains that
+    lasted ``durations`` (first to last exit) [time]: (Q, standard error, avalanches used).
+    Avalanches of fewer than two grains carry no interval and are left out; the error is
+    NaN with fewer than two avalanches left."""
+    s = _sizes(sizes)
+    t = np.asarray(durations, dtype=float).reshape(-1)
+    if len(t) != len(s):
+        raise ValueError("need one duration per avalanche")
+    keep = (s >= 2) & np.isfinite(t) & (t > 0)
+    n, t = s[keep] - 1.0, t[keep]
+    k = len(n)
+    if k == 0:
+        return float("nan"), float("nan"), 0
+    q = float(n.sum() / t.sum())
+    if k < 2:
+        return q, float("nan"), k
+    err = math.sqrt(float(((n - q * t) ** 2).sum()) / (k * (k - 1))) / float(t.mean())
+    return q, err, k

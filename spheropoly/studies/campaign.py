@@ -13,16 +13,32 @@ longer than ``tau`` that end by themselves are *temporary* clogs. After a perman
 Each avalanche (grains out between two permanent clogs) and each clog (its start = the last
 exit, its detection time, its duration, the arch's grains) is recorded; the run goes on
 until ``clogs`` permanent clogs or ``max_time`` of discharge. Results are written as they
-come: ``avalanches.csv`` one row per clog, ``campaign.json`` the summary so far (both
-replaced atomically), so a killed campaign keeps every finished avalanche.
+come, each file replaced atomically, so a killed campaign keeps every finished avalanche:
+
+* ``avalanches.csv``: one row per clog;
+* ``exits.csv``: every exit (discharge time, silo, the avalanche it belongs to);
+* ``campaign.json``: the summary so far;
+* ``first_clog.npz``: the state at the first permanent clog (positions, angles, active, the
+  arch's grains) for pictures;
+* ``checkpoint.pkl``: everything needed to continue — the silo (positions, angles,
+  velocities, spins, contact springs and neighbour lists, time, exit events, the random
+  state, the reinjection and lift bookkeeping) and the campaign's counters; written after
+  each clog, every ``checkpoint_seconds`` of wall time and at the end. A Python pickle: load
+  only checkpoints you made.
+
+``run_campaign(..., resume=True)`` continues from the checkpoint, to more clogs or a longer
+``max_time`` if asked; with the same numba thread count the continued campaign is bitwise the
+uninterrupted one (same avalanches, same exits).
 
 Times in the scene's unit [time]; sizes in grains.
 """
 
 import json
 import math
+import os
+import pickle
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +50,12 @@ from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import resolve_scene
 from ..silo_job import build_silo
 
-__all__ = ["ClogRules", "run_campaign"]
+__all__ = ["ClogRules", "run_campaign", "CHECKPOINT"]
+
+#: File name of a campaign's checkpoint inside its folder.
+CHECKPOINT = "checkpoint.pkl"
+#: Fields of ClogRules a continued campaign may change (how far it goes, not what a clog is).
+EXTENSIBLE = ("clogs", "max_time")
 
 
 @dataclass(frozen=True)
@@ -49,12 +70,13 @@ class ClogRules:
     rest_energy: float = 1e-4  # kinetic energy per grain / (m g d) [-]
     tau: float = 0.5  # gaps longer than this are (temporary) clogs [time]
     check_every: float = 0.05  # how often the clog rules are checked [time]
+    checkpoint_seconds: float = 60.0  # wall time between checkpoints within an avalanche [s]
 
     def check(self, source="campaign"):
         if not isinstance(self.clogs, int) or isinstance(self.clogs, bool) or self.clogs < 1:
             raise ConfigError(f"{source} [clogs]: must be a whole number ≥ 1, got {self.clogs!r}")
         for name in ("max_time", "no_exit_time", "rest_time", "rest_energy", "tau",
-                     "check_every"):
+                     "check_every", "checkpoint_seconds"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and not isinstance(value, bool)
                     and math.isfinite(value) and value > 0):
@@ -68,132 +90,243 @@ class ClogRules:
         return self
 
 
-def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False):
+@dataclass
+class _Progress:
+    """A campaign's counters: everything besides the silo that a checkpoint must keep."""
+
+    records: list = field(default_factory=list)  # one dict per permanent clog
+    exit_time: list = field(default_factory=list)  # discharge time of every exit [time]
+    exit_silo: list = field(default_factory=list)
+    exit_avalanche: list = field(default_factory=list)  # 1-based: the clog that ends it
+    temporary: int = 0
+    silos: int = 0  # silos filled so far
+    discharge_before: float = 0.0  # discharge time of the earlier silos [time]
+    kernel_seconds_before: float = 0.0
+    particle_steps_before: int = 0
+    wall_before: float = 0.0  # wall time of earlier sessions [s]
+    fresh: bool = True  # the current silo still has to be filled and opened
+    # the avalanche under way (times are simulation times of the current silo)
+    start: float = 0.0
+    seen: int = 0  # exit events of the current silo accounted
+    last_exit: float = 0.0
+    rest_clock: float = 0.0
+    avalanche: int = 0
+    ended_by: str = "clogs"
+    pending_restart: bool = False  # a clog was recorded; its restart is still to do
+
+
+def _restart(silo, scene, rules, state, seed):
+    """After a permanent clog: lift the arch (local) or build a fresh silo (global)."""
+    state.pending_restart = False
+    if rules.restart == "global":
+        sim = silo.sim
+        state.discharge_before += sim.time - silo.t_open
+        state.kernel_seconds_before += sim.timings["kernel_seconds"]
+        state.particle_steps_before += sim.timings["particle_steps"]
+        scene = {**scene, "run": {**scene["run"], "seed": seed + state.silos}}
+        state.fresh = True
+        return build_silo(scene)  # filled and opened by the caller
+    silo.lift(silo.arch_grains())
+    state.start = state.last_exit = silo.sim.time
+    state.rest_clock = 0.0
+    state.avalanche = 0
+    return silo
+
+
+def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False, resume=False):
     """Run a clogging campaign of ``scene`` (a scene dict; reinjection is switched on) into
-    ``out_dir``; returns the summary dict (also ``out_dir/campaign.json``)."""
+    ``out_dir``; returns the summary dict (also ``out_dir/campaign.json``).
+
+    ``resume=True``: continue the campaign whose checkpoint is in ``out_dir`` (it must have
+    been made for the same scene and clog rules; ``rules.clogs`` and ``rules.max_time`` may
+    be larger); with no checkpoint there, start afresh (an existing folder is then reused).
+    """
     rules = (rules or ClogRules()).check()
     scene = resolve_scene(scene)
     scene["run"]["reinject"] = True
     out = Path(out_dir)
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        raise ConfigError(f"--out {out}: folder exists and is not empty; nothing was written — "
-                          "pick a new folder or pass --overwrite")
     wall_start = time.perf_counter()
-    silo = build_silo(scene)  # validates the whole scene before anything is written
-    out.mkdir(parents=True, exist_ok=True)
+    checkpoint = out / CHECKPOINT
+    if resume and checkpoint.is_file():
+        silo, state = _load_checkpoint(checkpoint, scene, rules)
+    else:
+        if out.exists() and any(out.iterdir()) and not (overwrite or resume):
+            raise ConfigError(f"--out {out}: folder exists and is not empty; nothing was "
+                              "written — pick a new folder, pass --overwrite, or continue it "
+                              "with resume")
+        silo = build_silo(scene)  # validates the whole scene before anything is written
+        out.mkdir(parents=True, exist_ok=True)
+        for stale in ("avalanches.csv", "exits.csv", "campaign.json", "first_clog.npz",
+                      CHECKPOINT):
+            (out / stale).unlink(missing_ok=True)
+        state = _Progress()
     seed = int(scene["run"]["seed"])
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=rules.clogs, desc=f"campaign D = {scene['silo']['outlet']:g}",
-                   unit="clog", dynamic_ncols=True, leave=False)
-    records = []
-    temporary = 0
-    discharge_time = 0.0  # summed over silos (global restarts)
-    kernel = {"kernel_seconds": 0.0, "particle_steps": 0}
-    silos = 0
-    ended_by = "clogs"
-    while len(records) < rules.clogs:
-        silos += 1
-        silo.fill()
-        silo.open()
+        bar = tqdm(total=rules.clogs, initial=min(len(state.records), rules.clogs),
+                   desc=f"campaign D = {scene['silo']['outlet']:g}", unit="clog",
+                   dynamic_ncols=True, leave=False)
+    last_checkpoint = time.perf_counter()
+    state.ended_by = "clogs"
+
+    def save():
+        _write(out, scene, rules, state, silo, wall_start)
+        _save_checkpoint(checkpoint, scene, rules, silo, state, wall_start)
+
+    while len(state.records) < rules.clogs:
+        if state.pending_restart:
+            silo = _restart(silo, scene, rules, state, seed)
+        if state.fresh:
+            state.silos += 1
+            silo.fill()
+            silo.open()
+            state.fresh = False
+            state.start = state.last_exit = silo.sim.time
+            state.seen = state.avalanche = 0
+            state.rest_clock = 0.0
         sim = silo.sim
-        start = sim.time  # of the current avalanche
-        seen = 0  # exit events accounted
-        last_exit = start
-        rest_clock = 0.0
-        avalanche = 0
-        while len(records) < rules.clogs:
-            sim.run(until=sim.time + rules.check_every)
-            silo.recycle()
-            events = sim.exit_events()["time"]
-            new = events[seen:]
-            if len(new):
-                gaps = np.diff(np.concatenate([[last_exit], new]))
-                temporary += int((gaps > rules.tau).sum())
-                last_exit = float(new[-1])
-                avalanche += len(new)
-                seen = len(events)
-                rest_clock = 0.0
-            else:
-                rest_clock = rest_clock + rules.check_every if (
-                    silo.kinetic_energy_per_grain() < rules.rest_energy) else 0.0
-            if discharge_time + (sim.time - silo.t_open) > rules.max_time:
-                ended_by = "max_time"
-                break
-            silent = sim.time - last_exit
-            if silent < rules.no_exit_time and rest_clock < rules.rest_time:
-                continue
-            # a permanent clog: the gap that ends here was counted as temporary if > τ only
-            # once an exit closed it, so nothing to undo
-            arch = silo.arch_grains()
-            records.append({
-                "clog": len(records) + 1, "silo": silos,
-                "avalanche": avalanche,
-                "avalanche_start": start - silo.t_open,
-                "clog_start": last_exit - silo.t_open,
-                "detected": sim.time - silo.t_open,
-                "avalanche_duration": last_exit - start,
-                "flow_rate": (avalanche - 1) / (last_exit - start)
-                if avalanche > 1 and last_exit > start else float("nan"),
-                "by": "no exit" if silent >= rules.no_exit_time else "at rest",
-                "arch_grains": len(arch),
-            })
-            silo.check_accounting()
-            if bar:
-                bar.update(1)
-                bar.set_postfix(s=avalanche)
-            _write(out, scene, rules, records, temporary, silo, silos, discharge_time
-                   + sim.time - silo.t_open, ended_by, wall_start, kernel, sim)
-            if rules.restart == "global" or len(records) == rules.clogs:
-                break
-            silo.lift(arch)
-            start = last_exit = sim.time
-            rest_clock = 0.0
-            avalanche = 0
-        discharge_time += sim.time - silo.t_open
-        kernel["kernel_seconds"] += sim.timings["kernel_seconds"]
-        kernel["particle_steps"] += sim.timings["particle_steps"]
-        if ended_by == "max_time" or len(records) == rules.clogs:
+        if state.discharge_before + (sim.time - silo.t_open) >= rules.max_time:
+            state.ended_by = "max_time"
             break
-        scene["run"]["seed"] = seed + silos  # global restart: a fresh silo
-        silo = build_silo(scene)
+        sim.run(until=sim.time + rules.check_every)
+        silo.recycle()
+        events = sim.exit_events()["time"]
+        new = events[state.seen:]
+        if len(new):
+            gaps = np.diff(np.concatenate([[state.last_exit], new]))
+            state.temporary += int((gaps > rules.tau).sum())
+            state.last_exit = float(new[-1])
+            state.avalanche += len(new)
+            state.seen = len(events)
+            state.rest_clock = 0.0
+            state.exit_time.extend((state.discharge_before + new - silo.t_open).tolist())
+            state.exit_silo.extend([state.silos] * len(new))
+            state.exit_avalanche.extend([len(state.records) + 1] * len(new))
+        else:
+            state.rest_clock = state.rest_clock + rules.check_every if (
+                silo.kinetic_energy_per_grain() < rules.rest_energy) else 0.0
+        silent = sim.time - state.last_exit
+        if silent < rules.no_exit_time and state.rest_clock < rules.rest_time:
+            if time.perf_counter() - last_checkpoint > rules.checkpoint_seconds:
+                save()
+                last_checkpoint = time.perf_counter()
+            continue
+        # a permanent clog: the gap that ends here was counted as temporary if > τ only
+        # once an exit closed it, so nothing to undo
+        arch = silo.arch_grains()
+        t0 = silo.t_open
+        state.records.append({
+            "clog": len(state.records) + 1, "silo": state.silos,
+            "avalanche": state.avalanche,
+            "avalanche_start": state.discharge_before + state.start - t0,
+            "clog_start": state.discharge_before + state.last_exit - t0,
+            "detected": state.discharge_before + sim.time - t0,
+            "avalanche_duration": state.last_exit - state.start,
+            "flow_rate": (state.avalanche - 1) / (state.last_exit - state.start)
+            if state.avalanche > 1 and state.last_exit > state.start else float("nan"),
+            "by": "no exit" if silent >= rules.no_exit_time else "at rest",
+            "arch_grains": len(arch),
+        })
+        silo.check_accounting()
+        if len(state.records) == 1:
+            _save_clog_state(out / "first_clog.npz", silo, arch, state)
+        if bar:
+            bar.update(1)
+            bar.set_postfix(s=state.avalanche)
+        state.pending_restart = True  # done at the top of the loop, if more clogs are due
+        save()
+        last_checkpoint = time.perf_counter()
     if bar:
         bar.close()
-    return _write(out, scene, rules, records, temporary, silo, silos, discharge_time, ended_by,
-                  wall_start, kernel, None)
+    save()
+    return json.loads((out / "campaign.json").read_text())
 
 
-def _write(out, scene, rules, records, temporary, silo, silos, discharge_time, ended_by,
-           wall_start, kernel, sim):
-    """(Re)write avalanches.csv and campaign.json from everything recorded so far."""
+def _save_checkpoint(path, scene, rules, silo, state, wall_start):
+    blob = {"format": 1, "spheropoly_version": __version__, "scene": scene,
+            "rules": _fixed_rules(rules), "silo": silo,
+            "state": _Progress(**{**state.__dict__,
+                                  "wall_before": state.wall_before
+                                  + time.perf_counter() - wall_start})}
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        pickle.dump(blob, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+
+
+def _fixed_rules(rules):
+    return {k: v for k, v in asdict(rules).items()
+            if k not in EXTENSIBLE and k != "checkpoint_seconds"}
+
+
+def _load_checkpoint(path, scene, rules):
+    try:
+        with open(path, "rb") as f:
+            blob = pickle.load(f)
+    except Exception as exc:  # noqa: BLE001 — a truncated or foreign file: one clear line
+        raise ConfigError(f"{path}: not a readable campaign checkpoint ({type(exc).__name__}); "
+                          "delete it to start the campaign afresh") from None
+    if not isinstance(blob, dict) or blob.get("format") != 1:
+        raise ConfigError(f"{path}: not a campaign checkpoint of this spheropoly version; "
+                          "delete it to start the campaign afresh")
+    if blob["scene"] != scene:
+        raise ConfigError(f"{path}: the checkpoint was made for another scene; continue it with "
+                          "the scene it was made for (campaign.json [scene]) or use a new folder")
+    if blob["rules"] != _fixed_rules(rules):
+        changed = sorted(k for k in blob["rules"] if blob["rules"][k] != _fixed_rules(rules)[k])
+        raise ConfigError(f"{path}: the checkpoint was made with other clog rules ({', '.join(changed)}); "
+                          "only clogs and max_time may change when a campaign is continued")
+    state = blob["state"]
+    return blob["silo"], state
+
+
+def _save_clog_state(path, silo, arch, state):
+    """The state at a permanent clog, for pictures: positions, angles, active, arch ids."""
+    sim = silo.sim
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    np.savez_compressed(tmp, positions=sim.positions, angles=sim.angles, active=sim.active,
+                        arch=np.asarray(arch, dtype=np.int64), silo_seed=silo.seed,
+                        time=sim.time - silo.t_open + state.discharge_before)
+    os.replace(tmp, path)
+
+
+def _write(out, scene, rules, state, silo, wall_start):
+    """(Re)write avalanches.csv, exits.csv and campaign.json from everything recorded."""
+    records = state.records
     write_csv_atomic(out / "avalanches.csv", records,
                      ["clog", "silo", "avalanche", "avalanche_start", "clog_start", "detected",
                       "avalanche_duration", "flow_rate", "by", "arch_grains"])
+    lines = ["time,silo,avalanche"] + [f"{t:.9g},{s},{a}" for t, s, a in zip(
+        state.exit_time, state.exit_silo, state.exit_avalanche)]
+    write_text_atomic(out / "exits.csv", "\n".join(lines) + "\n")
     sizes = np.array([r["avalanche"] for r in records], dtype=float)
     mean, err, n = mean_avalanche(sizes)
-    seconds = time.perf_counter() - wall_start
-    ks = kernel["kernel_seconds"] + (sim.timings["kernel_seconds"] if sim else 0.0)
-    steps = kernel["particle_steps"] + (sim.timings["particle_steps"] if sim else 0)
+    seconds = state.wall_before + time.perf_counter() - wall_start
+    sim = silo.sim
+    current = not state.fresh  # the current silo has run (a fresh one has not)
+    ks = state.kernel_seconds_before + (sim.timings["kernel_seconds"] if current else 0.0)
+    steps = state.particle_steps_before + (sim.timings["particle_steps"] if current else 0)
+    discharge = state.discharge_before + (sim.time - silo.t_open if current else 0.0)
     rates = np.array([r["flow_rate"] for r in records], dtype=float)
     summary = {
         "spheropoly_version": __version__,
         "scene": scene,
         "rules": asdict(rules),
         "clogs": len(records),
-        "temporary_clogs": temporary,
-        "silos_filled": silos,
-        "ended_by": ended_by if len(records) < rules.clogs else "clogs",
-        "discharge_time": discharge_time,
+        "temporary_clogs": state.temporary,
+        "silos_filled": state.silos,
+        "ended_by": "clogs" if len(records) >= rules.clogs else state.ended_by,
+        "discharge_time": discharge,
+        "exits": len(state.exit_time),
         "mean_avalanche": mean, "mean_avalanche_error": err,
         "jamming": [jamming_probability(sizes, k) for k in (10, 30, 100, 300)] if n else [],
         "flow_rate": float(np.nanmean(rates)) if np.isfinite(rates).any() else float("nan"),
-        "accounting": silo.accounting(),
+        "accounting": silo.accounting() if silo.sim._built else {},
         "timings": {"wall_seconds": seconds, "kernel_seconds": ks, "particle_steps": steps,
                     "wall_seconds_per_clog": seconds / len(records) if records else None},
-        "dt": silo.sim.dt,
+        "dt": sim.dt if sim._built else None,
     }
     write_text_atomic(out / "campaign.json", json.dumps(summary, indent=2, default=float))
     return summary
-

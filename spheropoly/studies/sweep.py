@@ -14,9 +14,13 @@ A sweep file (TOML)::
 
 Each point of the grid is one task: a campaign written to ``DIR/runs/<name>/`` with
 ``<name>`` = a readable label plus 10 hex digits of the SHA-1 of its resolved scene and
-rules. A run is finished when its ``result.json`` exists: running the sweep again skips it,
-so a killed sweep loses no finished run. A run that raises leaves ``error.txt`` and the others
-go on (it is tried again next time). Tasks run on a ``LocalCluster`` (``workers`` processes,
+clog rules (not of ``clogs`` and ``max_time``: how far a campaign goes is not what it is). A
+run is finished when its ``result.json`` holds at least ``clogs`` clogs (or used up
+``max_time``): running the sweep again skips it, so a killed sweep loses no finished run; an
+unfinished run continues from its checkpoint (the last clog, or at most a minute of work back),
+so asking for more clogs later extends the runs already made. A run that raises leaves
+``error.txt`` and the others go on (it is tried again next time). The progress bar counts
+clogs over all runs. Tasks run on a ``LocalCluster`` (``workers`` processes,
 one thread each, numba set to one thread: no oversubscription of the cores) or on the
 scheduler at ``scheduler`` (``tcp://host:port``; dask-jobqueue gives one on SLURM/PBS).
 
@@ -36,13 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.clogging import jamming_probability, mean_avalanche
+from ..analysis.clogging import jamming_probability, mean_avalanche, pooled_flow_rate
 from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import SCHEMA, read_toml, resolve_scene
-from .campaign import ClogRules, run_campaign
+from .campaign import EXTENSIBLE, ClogRules, run_campaign
 
-__all__ = ["load_sweep", "expand", "run_sweep", "JAMMING_N"]
+__all__ = ["load_sweep", "expand", "run_sweep", "run_points", "finished", "JAMMING_N"]
 
 #: N of the jamming probabilities J_N reported per state point.
 JAMMING_N = (10, 30, 100)
@@ -100,7 +104,9 @@ def expand(base, grid, source="sweep"):
 
 def run_name(label, scene, rules):
     """Readable label plus a hash of everything that defines the run."""
-    blob = json.dumps({"scene": scene, "rules": rules.__dict__}, sort_keys=True, default=str)
+    fixed = {k: v for k, v in rules.__dict__.items()
+             if k not in EXTENSIBLE and k != "checkpoint_seconds"}
+    blob = json.dumps({"scene": scene, "rules": fixed}, sort_keys=True, default=str)
     digest = hashlib.sha1(blob.encode()).hexdigest()[:10]
     parts = []
     for key, value in label.items():
@@ -118,7 +124,7 @@ def _task(scene, rules_dict, run_dir):
     numba.set_num_threads(1)  # one core per worker: the workers share the machine
     run_dir = Path(run_dir)
     try:
-        summary = run_campaign(scene, run_dir, ClogRules(**rules_dict), overwrite=True)
+        summary = run_campaign(scene, run_dir, ClogRules(**rules_dict), resume=True)
     except Exception as exc:  # noqa: BLE001 — any failure of one run is recorded; the rest go on
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "error.txt").write_text(f"{type(exc).__name__}: {exc}\n\n"
@@ -133,27 +139,55 @@ def run_sweep(sweep_path, out_dir, *, workers=2, scheduler=None, progress=True,
               overrides=None):
     """Run (or finish) a sweep; returns the aggregate rows. See the module docstring."""
     _, rules, grid, points = load_sweep(sweep_path, overrides)
+    _, aggregate = run_points(points, list(grid), rules, out_dir, workers=workers,
+                              scheduler=scheduler, progress=progress)
+    from ..viz.clogging_plots import save_clogging_plots
+
+    save_clogging_plots(aggregate, out_dir)
+    return aggregate
+
+
+def run_points(points, keys, rules, out_dir, *, workers=2, scheduler=None, progress=True):
+    """Run (or finish) one campaign per point ``(label, resolved scene)`` into
+    ``out_dir/runs/``; ``keys`` are the grid's "section.key" names. Writes runs.csv and
+    aggregate.csv; returns (rows, aggregate)."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder; pick another path")
-    if not (isinstance(workers, int) and workers >= 1):
+    if not (isinstance(workers, int) and not isinstance(workers, bool) and workers >= 1):
         raise ConfigError(f"--workers {workers!r}: give a whole number ≥ 1")
     runs = [(label, scene, run_name(label, scene, rules)) for label, scene in points]
     (out / "runs").mkdir(parents=True, exist_ok=True)
     todo = [(label, scene, name) for label, scene, name in runs
-            if not (out / "runs" / name / "result.json").is_file()]
+            if not finished(out / "runs" / name, rules)]
     if todo:
         _submit(todo, rules, out, workers, scheduler, progress)
     rows = _run_rows(runs, out)
-    aggregate = _aggregate(rows, grid, out)
-    from ..viz.clogging_plots import save_clogging_plots
+    return rows, _aggregate(rows, keys, out)
 
-    save_clogging_plots(aggregate, rows, out)
-    return aggregate
+
+def finished(run_dir, rules):
+    """Whether the campaign in ``run_dir`` reached ``rules.clogs`` or used ``rules.max_time``."""
+    result = Path(run_dir) / "result.json"
+    if not result.is_file():
+        return False
+    s = json.loads(result.read_text())
+    return s["clogs"] >= rules.clogs or s["discharge_time"] >= rules.max_time
+
+
+def _clogs_so_far(folders, cap):
+    """Clogs recorded so far in each run folder (from campaign.json), each capped at ``cap``."""
+    total = 0
+    for folder in folders:
+        try:
+            total += min(json.loads((folder / "campaign.json").read_text())["clogs"], cap)
+        except (OSError, ValueError, KeyError):
+            pass  # not started yet (or a file from an older version)
+    return total
 
 
 def _submit(todo, rules, out, workers, scheduler, progress):
-    from dask.distributed import Client, LocalCluster, as_completed
+    from dask.distributed import Client, LocalCluster, wait
 
     cluster = None
     if scheduler is None:
@@ -167,21 +201,30 @@ def _submit(todo, rules, out, workers, scheduler, progress):
             raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc}); start one "
                               "with `dask scheduler` or check the address") from None
     bar = None
+    folders = [out / "runs" / name for _, _, name in todo]
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(todo), desc="sweep", unit="run", dynamic_ncols=True)
+        bar = tqdm(total=len(todo) * rules.clogs, desc=f"sweep ({len(todo)} runs)", unit="clog",
+                   initial=_clogs_so_far(folders, rules.clogs), dynamic_ncols=True)
     try:
-        futures = [client.submit(_task, scene, rules.__dict__, str(out / "runs" / name),
-                                 key=f"spheropoly-{name}", pure=False)
-                   for _, scene, name in todo]
-        failed = 0
-        for future in as_completed(futures):
-            result = future.result()
-            failed += result["status"] == "failed"
+        futures = [client.submit(_task, scene, rules.__dict__, str(folder),
+                                 key=f"spheropoly-{folder.name}", pure=False)
+                   for (_, scene, _), folder in zip(todo, folders)]
+        pending, failed, done = set(futures), 0, 0
+        while pending:
+            try:
+                finished_now, pending = wait(pending, timeout=1.0,
+                                             return_when="FIRST_COMPLETED")
+            except TimeoutError:  # nothing finished this second: refresh the bar
+                finished_now = ()
+            for future in finished_now:
+                failed += future.result()["status"] == "failed"
+                done += 1
             if bar:
-                bar.update(1)
-                bar.set_postfix(failed=failed)
+                bar.n = _clogs_so_far(folders, rules.clogs)
+                bar.set_postfix(runs_done=done, failed=failed)
+                bar.refresh()
     finally:
         if bar:
             bar.close()
@@ -200,29 +243,39 @@ def _run_rows(runs, out):
         result = folder / "result.json"
         if result.is_file():
             s = json.loads(result.read_text())
-            sizes = [int(r["avalanche"]) for r in csv.DictReader(
-                io.StringIO((folder / "avalanches.csv").read_text()))]
+            records = list(csv.DictReader(io.StringIO((folder / "avalanches.csv").read_text())))
+            sizes = [int(r["avalanche"]) for r in records]
+            durations = [float(r["avalanche_duration"]) for r in records]
+            q, q_err, _ = pooled_flow_rate(sizes, durations)
             row.update(status="done", clogs=s["clogs"], mean_avalanche=s["mean_avalanche"],
                        mean_avalanche_error=s["mean_avalanche_error"],
-                       flow_rate=s["flow_rate"], temporary_clogs=s["temporary_clogs"],
-                       wall_seconds=s["timings"]["wall_seconds"], error="", sizes=sizes)
+                       flow_rate=q, flow_rate_error=q_err, temporary_clogs=s["temporary_clogs"],
+                       wall_seconds=s["timings"]["wall_seconds"], error="", sizes=sizes,
+                       durations=durations)
         else:
             err = folder / "error.txt"
             row.update(status="failed" if err.is_file() else "missing",
                        error=err.read_text().splitlines()[0] if err.is_file() else "",
                        sizes=[])
         rows.append(row)
-    fields = ["run", *[k for k in rows[0] if k not in ("run", "sizes")]]
+    fields = list(dict.fromkeys(k for r in rows for k in r if k not in ("sizes", "durations")))
     write_csv_atomic(out / "runs.csv", [{k: r.get(k, "") for k in fields} for r in rows], fields)
     return rows
+
+
+def _order(value):
+    """Sort key: numbers by value (2.5 before 10), anything else by its text after them."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return (0, float(value), "")
+    return (1, 0.0, str(value))
 
 
 def _plain(value):
     return Path(value).stem if isinstance(value, str) else value
 
 
-def _aggregate(rows, grid, out):
-    keys = [k.partition(".")[2] for k in grid if k != "run.seed"] or ["outlet"]
+def _aggregate(rows, grid_keys, out):
+    keys = [k.partition(".")[2] for k in grid_keys if k != "run.seed"] or ["outlet"]
     if "shape" not in keys:
         keys.insert(0, "shape")
     if "outlet" not in keys:
@@ -232,12 +285,15 @@ def _aggregate(rows, grid, out):
         if row["status"] == "done":
             groups.setdefault(tuple(row[k] for k in keys), []).append(row)
     agg = []
-    for point, members in sorted(groups.items(), key=lambda kv: [str(x) for x in kv[0]]):
+    for point, members in sorted(groups.items(), key=lambda kv: [_order(x) for x in kv[0]]):
         sizes = np.concatenate([m["sizes"] for m in members]).astype(float)
+        durations = np.concatenate([m["durations"] for m in members]).astype(float)
         mean, err, n = mean_avalanche(sizes)
+        q, q_err, _ = pooled_flow_rate(sizes, durations)
         entry = dict(zip(keys, point))
         entry.update(runs=len(members), clogs=n, mean_avalanche=mean, mean_avalanche_error=err,
-                     flow_rate=float(np.nanmean([m["flow_rate"] for m in members])),
+                     flow_rate=q, flow_rate_error=q_err,
+                     temporary_clogs=sum(m["temporary_clogs"] for m in members),
                      wall_seconds_per_clog=sum(m["wall_seconds"] for m in members) / max(n, 1))
         for n_grains in JAMMING_N:
             j = jamming_probability(sizes, n_grains)
@@ -246,6 +302,6 @@ def _aggregate(rows, grid, out):
         entry["sizes"] = sizes.astype(int).tolist()
         agg.append(entry)
     if agg:
-        fields = [k for k in agg[0] if k != "sizes"]
+        fields = [k for k in agg[0] if k != "sizes"] if agg else []
         write_csv_atomic(out / "aggregate.csv", [{k: a[k] for k in fields} for a in agg], fields)
     return agg

@@ -9,6 +9,7 @@
 
 import json
 import os
+from pathlib import Path
 
 import matplotlib
 
@@ -36,8 +37,9 @@ def _points(aggregate, shape):
     return pts, np.array([a["outlet"] for a in pts], float)
 
 
-def save_clogging_plots(aggregate, rows, out, jamming_n=(10, 30, 100)):
+def save_clogging_plots(aggregate, out, jamming_n=(10, 30, 100)):
     """Write the three plots and their CSVs into ``out``; returns the fits per shape."""
+    out = Path(out)
     shapes = list(dict.fromkeys(a["shape"] for a in aggregate))
     fits = {}
     # ⟨s⟩(D)

@@ -7,7 +7,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
-__all__ = ["draw_silo", "save_snapshots", "save_discharge_curves"]
+__all__ = ["draw_silo", "draw_grains", "save_snapshots", "save_discharge_curves"]
 
 COLORS = ["#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860"]
 
@@ -25,15 +25,8 @@ def draw_silo(ax, snapshot, title=None, color="#4c72b0", top=None):
     walls, _ = g.segments()
     for (x0, y0), (x1, y1) in walls:
         ax.plot([x0, x1], [y0, y1], color="black", lw=2.0, solid_capstyle="round")
-    cache = {}
-    polys = []
-    for k in np.flatnonzero(snapshot["active"]):
-        shape = snapshot["shapes"][k]
-        c, s = np.cos(snapshot["angles"][k]), np.sin(snapshot["angles"][k])
-        xy = _outline(shape, cache) @ np.array([[c, s], [-s, c]]) + snapshot["positions"][k]
-        polys.append(xy)
-    ax.add_collection(PolyCollection(polys, facecolors=color, edgecolors="#1a1a1a",
-                                     linewidths=0.3, alpha=0.9))
+    draw_grains(ax, snapshot["shapes"], snapshot["positions"], snapshot["angles"],
+                np.flatnonzero(snapshot["active"]), color)
     ax.set_xlim(-1, g.width + 1)
     if top is None:
         top = _pile_top(snapshot)
@@ -43,6 +36,17 @@ def draw_silo(ax, snapshot, title=None, color="#4c72b0", top=None):
     ax.set_ylabel("y [grain diameters]")
     if title:
         ax.set_title(title, fontsize=10)
+
+
+def draw_grains(ax, shapes, positions, angles, ids, color):
+    """Draw grains ``ids`` as their true swept outlines, rotated and placed."""
+    cache = {}
+    polys = []
+    for k in ids:
+        c, s = np.cos(angles[k]), np.sin(angles[k])
+        polys.append(_outline(shapes[k], cache) @ np.array([[c, s], [-s, c]]) + positions[k])
+    ax.add_collection(PolyCollection(polys, facecolors=color, edgecolors="#1a1a1a",
+                                     linewidths=0.3, alpha=0.9))
 
 
 def _pile_top(snapshot):
