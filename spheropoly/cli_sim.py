@@ -12,15 +12,26 @@ def _cmd_run(args):
     from .io.scene_file import load_scene
     from .silo_job import run_silo
 
-    scene = load_scene(args.scene)
-    out = Path(args.out) if args.out else Path(Path(args.scene).stem + "-run")
-    result = run_silo(scene, out, label=Path(args.scene).stem, progress=not args.quiet,
-                      overwrite=args.overwrite)
+    if args.resume is not None:
+        if args.scene is not None or args.out is not None or args.overwrite:
+            raise ConfigError(f"--resume {args.resume}: give only the run directory (its "
+                              "config.toml is the scene); no SCENE, --out or --overwrite")
+        out = Path(args.resume)
+        result = run_silo(None, out, label=None, progress=not args.quiet, resume=True)
+    else:
+        if args.scene is None:
+            raise ConfigError("run: give a scene file (spheropoly run SCENE.toml --out DIR) or "
+                              "--resume DIR")
+        scene = load_scene(args.scene)
+        out = Path(args.out) if args.out else Path(Path(args.scene).stem + "-run")
+        result = run_silo(scene, out, label=Path(args.scene).stem, progress=not args.quiet,
+                          overwrite=args.overwrite, source=str(args.scene))
     s = result["summary"]
     q = s["flow_rate"]
     print(f"{s['label']}: {s['exits']} exits, flow rate {q['rate']:.4g} ± {q['error']:.2g} "
           f"grains/time, {s['temporary_clogs']} temporary clog(s), ended by {s['ended_by']}")
-    print(f"wrote {out}/ (config.toml, trajectory.h5, exits.csv, summary.json)")
+    print(f"wrote {out}/ (config.toml, trajectory.h5, exits.csv, summary.json, "
+          "checkpoint.pkl)")
     return 0
 
 
@@ -116,8 +127,11 @@ def _cmd_sweep(args):
 
 def add_commands(sub):
     run = sub.add_parser("run", help="run a scene described in a TOML file")
-    run.add_argument("scene", help="scene file (see docs/scene-files.md)")
+    run.add_argument("scene", nargs="?", help="scene file (see docs/scene-files.md)")
     run.add_argument("--out", help="run directory to create (default: SCENE-run)")
+    run.add_argument("--resume", metavar="DIR",
+                     help="continue the run in DIR from its checkpoint (bitwise as if it had "
+                          "not stopped, with the same thread count)")
     run.add_argument("--overwrite", action="store_true", help="reuse a non-empty --out")
     run.add_argument("--quiet", action="store_true", help="no progress bars")
     run.set_defaults(func=_cmd_run)

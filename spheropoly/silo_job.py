@@ -6,7 +6,10 @@ with a progress bar, writes the run directory as it goes, and analyses the exits
 """
 
 import math
+import os
+import pickle
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +23,10 @@ from .model import ContactModel
 from .scenes.silo import GrainMix, Silo, SiloGeometry
 from .shapes import load
 
-__all__ = ["build_silo", "run_silo", "DEFAULT_SILO"]
+__all__ = ["build_silo", "run_silo", "DEFAULT_SILO", "CHECKPOINT"]
+
+#: A run directory's checkpoint (a Python pickle of the silo and the run's counters).
+CHECKPOINT = "checkpoint.pkl"
 
 #: The embedded default of ``spheropoly silo`` (one dict per TOML section).
 DEFAULT_SILO = {
@@ -71,108 +77,177 @@ def build_silo(scene):
                 gravity=run["gravity"], reinject=run["reinject"], integrator=run["integrator"])
 
 
-def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snapshot_at=2.0):
+@dataclass
+class _RunState:
+    """Where a run stands between two chunks: what a checkpoint keeps besides the silo."""
+
+    steps: int = 0  # discharge steps done
+    frames: int = 0  # frames in trajectory.h5
+    exits_written: int = 0  # rows in exits.csv
+    checks: int = 0  # accounting checks
+    ended_by: str = "duration"
+    snapshot: dict | None = None
+    fill_seconds: float = 0.0
+    packing: float = float("nan")
+    wall_before: float = 0.0  # wall time of earlier sessions [s]
+    label: str = ""
+
+
+def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snapshot_at=2.0,
+             source="scene", resume=False):
     """Fill and discharge one silo; write ``out_dir``; returns a result dict.
 
     The run ends at ``run.duration`` after the gate opens, when the silo is empty, or at a
-    permanent clog (no exit for ``clogs.permanent_after``, or an arch at rest with no exit for
-    ``clogs.tau``).
+    permanent clog (no exit for ``clogs.permanent_after``, or the grains at rest with no exit
+    for ``clogs.tau``). Exits are counted, fallen grains recycled and the clog rules checked
+    every ``clogs.check_every`` [time]; frames are saved every ``run.save_every`` steps and
+    ``checkpoint.pkl`` every ``run.checkpoint_every`` steps and at the end — neither changes
+    the physics or the bookkeeping. ``resume=True`` continues the run in ``out_dir`` from its
+    checkpoint (``scene`` is then read from ``out_dir/config.toml``); with the same numba
+    thread count the continued run is bitwise the uninterrupted one.
     """
-    scene = resolve_scene(scene)
-    out = RunDirectory(out_dir, overwrite=overwrite)
-    out.write_text("config.toml", dump_scene(scene))
+    if resume:
+        silo, state, scene, out = _resume(out_dir)
+    else:
+        scene = resolve_scene(scene, source=source)
+        try:
+            silo = build_silo(scene)  # everything checked before anything is written
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}" if source != "scene" else str(exc)) from None
+        out = RunDirectory(out_dir, overwrite=overwrite)
+        out.write_text("config.toml", dump_scene(scene))
+        state = _RunState()
     wall_start = time.perf_counter()
-    silo = build_silo(scene)
     sim = silo.sim
-    name = label or "+".join(e["name"] for e in scene["grains"]["shape"])
-    bar = _bar(progress, f"{name}: filling", total=silo.grains.count, unit="grain")
-    silo.fill(progress=(lambda k, n: bar.update(k - bar.n)) if bar else None)
-    if bar:
-        bar.close()
-    fill_seconds = time.perf_counter() - wall_start
-    packing = silo.packing_fraction()
-    unique = sim.unique_shapes
-    out.open_trajectory(unique, sim.shape_of, silo.labels)
-    silo.open()
-    out.set_attr("t_open", silo.t_open)
+    if not resume:
+        state.label = label or "+".join(Path(e["name"]).stem for e in scene["grains"]["shape"])
+    name = state.label
     run, clog_cfg = scene["run"], scene["clogs"]
+    if not resume:
+        bar = _bar(progress, f"{name}: filling", total=silo.grains.count, unit="grains")
+        silo.fill(progress=(lambda k, n: bar.update(k - bar.n)) if bar else None)
+        if bar:
+            bar.close()
+        state.fill_seconds = time.perf_counter() - wall_start
+        state.packing = silo.packing_fraction()
+        out.open_trajectory(sim.unique_shapes, sim.shape_of, silo.labels)
+        silo.open()
+        out.set_attr("t_open", silo.t_open)
+        out.save_frame(sim.time, sim.positions, sim.angles, sim.active)
+        state.frames = 1
+        _save_checkpoint(out.path, scene, silo, state, wall_start)
     save_every = int(run["save_every"])
+    check_steps = max(1, int(round(clog_cfg["check_every"] / sim.dt)))
+    ckpt_every = int(run["checkpoint_every"])
     duration = float(run["duration"])
     total_steps = int(math.ceil(duration / sim.dt))
-    bar = _bar(progress, f"{name}: discharge", total=round(duration, 3), unit="s")
-    out.save_frame(sim.time, sim.positions, sim.angles, sim.active)
-    written = 0
-    ended_by = "duration"
-    snapshot = None
-    steps = 0
-    accounting_checks = 0
-    while steps < total_steps:
-        chunk = min(save_every, total_steps - steps)
-        sim.run(steps=chunk)
-        steps += chunk
-        silo.recycle()
-        ev = silo.exits()
-        n_ev = len(ev["time"])
-        if n_ev > written:
-            out.append_exits(ev["time"][written:], ev["grain"][written:],
-                             ev["label"][written:], ev["vx"][written:], ev["vy"][written:])
-            written = n_ev
-        out.save_frame(sim.time, sim.positions, sim.angles, sim.active)
-        silo.check_accounting()
-        accounting_checks += 1
-        t = sim.time - silo.t_open
-        if bar:
-            bar.update(round(t - bar.n, 3))
-            bar.set_postfix(exits=n_ev, in_silo=silo.in_silo())
-        if snapshot is None and t >= snapshot_at:
-            snapshot = _snapshot(silo)
-        last_exit = ev["time"][-1] if n_ev else 0.0
-        if silo.in_silo() == 0 and not silo.reinject:
-            ended_by = "empty"
-            break
-        if t - last_exit >= clog_cfg["permanent_after"]:
-            ended_by = "permanent clog (no exit for permanent_after)"
-            break
-        if t - last_exit >= clog_cfg["tau"] and silo.kinetic_energy_per_grain() < 1e-3:
-            ended_by = "permanent clog (static arch)"
-            break
+    bar = _bar(progress, f"{name}: discharge", total=duration, unit="time units")
+    if bar:
+        bar.update(min(state.steps * sim.dt, duration))
+    while state.steps < total_steps and state.ended_by == "duration":
+        steps = state.steps
+        target = min(_next(steps, check_steps), _next(steps, save_every),
+                     _next(steps, ckpt_every), total_steps)
+        sim.run(steps=target - steps)
+        state.steps = target
+        checked = target % check_steps == 0 or target == total_steps
+        if checked:
+            _check(silo, state, clog_cfg, snapshot_at)
+        if target % save_every == 0 or target == total_steps or state.ended_by != "duration":
+            _write_new_exits(out, silo, state)
+            out.save_frame(sim.time, sim.positions, sim.angles, sim.active)
+            state.frames += 1
+        if target % ckpt_every == 0:
+            _write_new_exits(out, silo, state)
+            _save_checkpoint(out.path, scene, silo, state, wall_start)
+        if bar and checked:
+            t = sim.time - silo.t_open
+            bar.update(max(0.0, min(t, duration) - bar.n))
+            bar.set_postfix(exits=int(sim.ev_count[0]), in_silo=silo.in_silo())
     if bar:
         bar.close()
-    if snapshot is None:
-        snapshot = _snapshot(silo)
-    t_end = sim.time - silo.t_open
+    _write_new_exits(out, silo, state)
+    if state.snapshot is None:
+        state.snapshot = _snapshot(silo)
+    summary = _summarize(silo, scene, state, name, wall_start)
+    out.write_summary(summary)
+    _save_checkpoint(out.path, scene, silo, state, wall_start)
+    out.close()
+    return {"summary": summary, "times": silo.exits()["time"], "snapshot": state.snapshot,
+            "silo": silo, "out": out.path}
+
+
+def _next(steps, every):
+    """The next multiple of ``every`` after ``steps``."""
+    return (steps // every + 1) * every
+
+
+def _check(silo, state, clog_cfg, snapshot_at):
+    """Recycle fallen grains, check the accounting and the clog rules (every check_every)."""
+    sim = silo.sim
+    silo.recycle()
+    silo.check_accounting()
+    state.checks += 1
+    t = sim.time - silo.t_open
+    if state.snapshot is None and t >= snapshot_at:
+        state.snapshot = _snapshot(silo)
+    n_ev = int(sim.ev_count[0])
+    last_exit = silo.exits()["time"][-1] if n_ev else 0.0
+    if silo.in_silo() == 0 and not silo.reinject:
+        state.ended_by = "empty"
+    elif t - last_exit >= clog_cfg["permanent_after"]:
+        state.ended_by = "permanent clog (no exit for permanent_after)"
+    elif t - last_exit >= clog_cfg["tau"] and silo.kinetic_energy_per_grain() < 1e-3:
+        state.ended_by = "permanent clog (static arch)"
+
+
+def _write_new_exits(out, silo, state):
     ev = silo.exits()
-    times = ev["time"]
+    n_ev = len(ev["time"])
+    if n_ev > state.exits_written:
+        k = state.exits_written
+        out.append_exits(ev["time"][k:], ev["grain"][k:], ev["label"][k:], ev["vx"][k:],
+                         ev["vy"][k:])
+        state.exits_written = n_ev
+
+
+def _summarize(silo, scene, state, name, wall_start):
+    sim = silo.sim
+    run, clog_cfg = scene["run"], scene["clogs"]
+    t_end = sim.time - silo.t_open
+    times = silo.exits()["time"]
     clog_list = clogs(times, clog_cfg["tau"], t_end, clog_cfg["permanent_after"])
+    if state.ended_by.startswith("permanent") and not any(c["permanent"] for c in clog_list):
+        # a static arch: the gap open at the end is the permanent clog (one clog, not a
+        # temporary one and a permanent one)
+        last = float(times[-1]) if len(times) else 0.0
+        clog_list = [c for c in clog_list if not c.get("open_at_end")]
+        clog_list.append({"start": last, "duration": float(t_end - last), "permanent": True,
+                          "open_at_end": True, "static_arch": True})
     permanent = [c for c in clog_list if c["permanent"]]
-    if ended_by.startswith("permanent") and not permanent:
-        permanent = [{"start": float(times[-1]) if len(times) else 0.0,
-                      "duration": float(t_end - (times[-1] if len(times) else 0.0)),
-                      "permanent": True, "static_arch": True}]
-        clog_list.append(permanent[0])
     until = permanent[0]["start"] if permanent else None
     # steady regime: while ≥ 30 % of the grains are still in a silo that is emptying
     last_exit = None if silo.reinject else int(0.7 * silo.inserted)
     q = flow_rate(times, until=until, last_exit=last_exit)
     aval = avalanche_sizes(times, clog_cfg["tau"])
-    summary = {
+    return {
         "spheropoly_version": __version__,
         "label": name,
         "seed": run["seed"],
-        "model": silo.sim.model.as_dict(),
+        "model": sim.model.as_dict(),
         "dt": sim.dt,
         "kernel": sim.kernel_choice(),
-        "timings": {"fill_wall_seconds": fill_seconds,
-                    "total_wall_seconds": time.perf_counter() - wall_start,
+        "timings": {"fill_wall_seconds": state.fill_seconds,
+                    "total_wall_seconds": state.wall_before + time.perf_counter() - wall_start,
                     "kernel_seconds": sim.timings["kernel_seconds"],
                     "particle_steps": sim.timings["particle_steps"],
                     "particle_steps_per_second": sim.timings["particle_steps"]
                     / max(sim.timings["kernel_seconds"], 1e-12)},
-        "accounting": silo.check_accounting() | {"checks": accounting_checks},
+        "accounting": silo.check_accounting() | {"checks": state.checks},
         "fill_time": silo.fill_time,
-        "packing_fraction": packing,
+        "packing_fraction": state.packing,
         "discharge_time": t_end,
-        "ended_by": ended_by,
+        "ended_by": state.ended_by,
         "exits": len(times),
         "flow_rate": q.as_dict(),
         "mass_flow_rate": q.rate * silo.grains.density * float(np.mean(
@@ -185,10 +260,42 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
         # exits of an unclogged run are not one), so None ("no clog" in the table)
         "mean_avalanche": float(aval.mean()) if clog_list else None,
     }
-    out.write_summary(summary)
-    out.close()
-    return {"summary": summary, "times": times, "snapshot": snapshot, "silo": silo,
-            "out": out.path}
+
+
+def _save_checkpoint(folder, scene, silo, state, wall_start):
+    blob = {"format": 1, "kind": "silo run", "spheropoly_version": __version__, "scene": scene,
+            "silo": silo,
+            "state": _RunState(**{**state.__dict__, "wall_before": state.wall_before
+                                  + time.perf_counter() - wall_start})}
+    path = Path(folder) / CHECKPOINT
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        pickle.dump(blob, f, protocol=pickle.HIGHEST_PROTOCOL)
+    os.replace(tmp, path)
+
+
+def _resume(out_dir):
+    """The silo, state and scene of the run in ``out_dir``, its files cut back to the
+    checkpoint (frames and exits written after it are dropped: the continued run writes
+    them again, identically)."""
+    folder = Path(out_dir)
+    path = folder / CHECKPOINT
+    if not folder.is_dir():
+        raise ConfigError(f"--resume {folder}: no such run directory")
+    if not path.is_file():
+        raise ConfigError(f"--resume {folder}: no {CHECKPOINT} in it (a run of an older "
+                          "version, or killed before its first frame); run it again")
+    try:
+        with open(path, "rb") as f:
+            blob = pickle.load(f)
+    except Exception as exc:  # noqa: BLE001 — truncated or foreign file: one clear line
+        raise ConfigError(f"{path}: not a readable checkpoint ({type(exc).__name__}); run the "
+                          "scene again") from None
+    if not isinstance(blob, dict) or blob.get("kind") != "silo run" or blob.get("format") != 1:
+        raise ConfigError(f"{path}: not a silo-run checkpoint of this spheropoly version")
+    state = blob["state"]
+    out = RunDirectory.reopen(folder, frames=state.frames, exits=state.exits_written)
+    return blob["silo"], state, blob["scene"], out
 
 
 def _snapshot(silo):
@@ -203,9 +310,11 @@ def _bar(enabled, desc, total, unit):
         return None
     from tqdm import tqdm
 
+    # simulated time is not seconds: the unit is spelled out; n never passes total (tqdm's
+    # remaining time would go negative)
     return tqdm(total=total, desc=desc, unit=unit, dynamic_ncols=True, leave=True, mininterval=0.5,
                 bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.3g}/{total:.3g} {unit} "
-                           "[{elapsed}<{remaining}{postfix}]")
+                           "[{elapsed} elapsed, {remaining} left{postfix}]")
 
 
 def check_shapes_exist(names):

@@ -11,6 +11,11 @@ Layout::
                          /shapes/k/vertices, attrs radius, name; /grain_shape [N]; units in attrs
     DIR/exits.csv        time,grain,shape,vx,vy  (time since the gate opened)
     DIR/summary.json     version, seed, model, dt, kernel choice, timings, accounting, results
+    DIR/checkpoint.pkl   the state to continue from (``spheropoly run --resume DIR``)
+
+A frame is complete when its time is written (time is written last, its fill value is NaN):
+a run killed in the middle of a frame leaves that frame's time NaN and every earlier frame
+readable (:func:`complete_frames`).
 """
 
 import csv
@@ -23,7 +28,16 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["RunDirectory", "write_csv_atomic", "write_text_atomic"]
+__all__ = ["RunDirectory", "write_csv_atomic", "write_text_atomic", "complete_frames"]
+
+FRAME_DATASETS = ("positions", "angles", "active")  # written before "time"
+
+
+def complete_frames(h5):
+    """Number of complete frames in an open trajectory file."""
+    t = h5["time"][:]
+    bad = np.flatnonzero(~np.isfinite(t))
+    return int(bad[0]) if len(bad) else len(t)
 
 
 class RunDirectory:
@@ -48,7 +62,8 @@ class RunDirectory:
 
     def open_trajectory(self, shapes, grain_shape, labels):
         """Create trajectory.h5 for N grains of the given unique shapes."""
-        f = h5py.File(self.path / "trajectory.h5", "w")
+        # no file lock: a reader (a plot, a movie, a check) may look at a running trajectory
+        f = h5py.File(self.path / "trajectory.h5", "w", locking=False)
         n = len(grain_shape)
         f.attrs["description"] = "spheropoly trajectory: one frame every save_every steps"
         f.attrs["units"] = "lengths [length], angles [rad], time [time]"
@@ -56,7 +71,8 @@ class RunDirectory:
             f.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:], dtype="f8",
                              chunks=(1,) + shape[1:])
         f.create_dataset("active", shape=(0, n), maxshape=(None, n), dtype="u1", chunks=(1, n))
-        f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
+        f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,),
+                         fillvalue=np.nan)
         f["time"].attrs["meaning"] = "simulation time; the gate opened at attrs['t_open']"
         group = f.create_group("shapes")
         for k, s in enumerate(shapes):
@@ -73,12 +89,42 @@ class RunDirectory:
     def save_frame(self, time, positions, angles, active):
         f = self._h5
         k = f["time"].shape[0]
-        for name, value in (("time", time), ("positions", positions), ("angles", angles),
-                            ("active", active)):
+        for name, value in (("positions", positions), ("angles", angles), ("active", active),
+                            ("time", time)):  # time last: it marks the frame complete
             ds = f[name]
             ds.resize(k + 1, axis=0)
             ds[k] = value
         f.flush()
+
+    @classmethod
+    def reopen(cls, path, frames, exits):
+        """Open an existing run directory to continue it: trajectory.h5 cut back to
+        ``frames`` frames, exits.csv to ``exits`` rows; later writes append."""
+        self = cls.__new__(cls)
+        self.path = Path(path)
+        try:
+            f = h5py.File(self.path / "trajectory.h5", "a", locking=False)
+        except OSError as exc:
+            raise ConfigError(f"{self.path / 'trajectory.h5'}: cannot be opened to continue "
+                              f"({exc}); run the scene again") from None
+        if f["time"].shape[0] < frames:
+            f.close()
+            raise ConfigError(f"{self.path / 'trajectory.h5'}: has fewer frames than its "
+                              "checkpoint; the run directory was changed — run the scene again")
+        for name in (*FRAME_DATASETS, "time"):
+            f[name].resize(frames, axis=0)
+        f.flush()
+        self._h5 = f
+        csv_path = self.path / "exits.csv"
+        lines = (csv_path.read_text().splitlines(keepends=True) if csv_path.is_file()
+                 else ["time,grain,shape,vx,vy\r\n"])
+        if len(lines) < 1 + exits:
+            raise ConfigError(f"{csv_path}: has fewer exits than its checkpoint; the run "
+                              "directory was changed — run the scene again")
+        write_text_atomic(csv_path, "".join(lines[:1 + exits]))
+        self._exits = open(self.path / "exits.csv", "a", newline="")
+        self._writer = csv.writer(self._exits)
+        return self
 
     def set_attr(self, key, value):
         if self._h5 is not None:

@@ -45,7 +45,10 @@ SCHEMA = {
     "run": {
         "dt": ((str, *_NUM), "auto", None, "'auto' or the time step [time]"),
         "duration": (_NUM, 10.0, "positive", "discharge time after the gate opens [time]"),
-        "save_every": (int, 500, "positive", "steps between saved frames"),
+        "save_every": (int, 500, "positive", "steps between saved frames (saving changes "
+                       "nothing else)"),
+        "checkpoint_every": (int, 20000, "positive",
+                             "steps between checkpoints (checkpoint.pkl, for --resume)"),
         "seed": (int, 1, "nonnegative", "random seed (filling, sizes, shapes)"),
         "reinject": (bool, False, None, "put exited grains back at the top"),
         "integrator": (str, "verlet", None, "verlet | gear5 | euler"),
@@ -55,6 +58,8 @@ SCHEMA = {
         "tau": (_NUM, 1.0, "positive", "gap without exits that counts as a clog [time]"),
         "permanent_after": (_NUM, 5.0, "positive",
                             "no exit for this long = permanent clog, ends the run [time]"),
+        "check_every": (_NUM, 0.05, "positive", "how often exits are counted, grains "
+                        "recycled and the clog rules checked [time]"),
     },
 }
 SCHEMA["wall_model"] = {k: (t, None, c, d) for k, (t, _, c, d) in SCHEMA["model"].items()}
