@@ -1,6 +1,7 @@
 """CLI commands that run simulations: ``run``, ``silo`` and ``bench``."""
 
 import copy
+import math
 from pathlib import Path
 
 from .errors import ConfigError
@@ -78,6 +79,13 @@ def _cmd_bench(args):
     from .bench import SHAPES, format_table, run_benchmark, summarize_runs
 
     kinds = args.shape or list(SHAPES)
+    if args.threads is not None and args.threads < 1:
+        raise ConfigError(f"--threads {args.threads}: give a whole number ≥ 1 (or leave it out "
+                          "for all cores)")
+    if not (args.duration > 0 and math.isfinite(args.duration)):
+        raise ConfigError(f"--duration {args.duration:g}: give a finite simulated time > 0")
+    if args.grains < 1:
+        raise ConfigError(f"--grains {args.grains}: give a whole number ≥ 1")
     rows = []
     for kind in kinds:
         if kind not in SHAPES:

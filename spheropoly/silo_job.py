@@ -110,26 +110,30 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
         silo, state, scene, out = _resume(out_dir)
     else:
         scene = resolve_scene(scene, source=source)
+        RunDirectory.check_free(out_dir, overwrite)
+        state = _RunState()
+        state.label = label or "+".join(Path(e["name"]).stem for e in scene["grains"]["shape"])
+        wall_start = time.perf_counter()
+        # everything that can be wrong with the scene shows by the end of the fill (grains
+        # that do not fit, a Δt too large for k_n): the run directory is created after it
         try:
-            silo = build_silo(scene)  # everything checked before anything is written
+            silo = build_silo(scene)
+            bar = _bar(progress, f"{state.label}: filling", total=silo.grains.count,
+                       unit="grains")
+            silo.fill(progress=(lambda k, n: bar.update(k - bar.n)) if bar else None)
         except ConfigError as exc:
             raise ConfigError(f"{source}: {exc}" if source != "scene" else str(exc)) from None
-        out = RunDirectory(out_dir, overwrite=overwrite)
-        out.write_text("config.toml", dump_scene(scene))
-        state = _RunState()
-    wall_start = time.perf_counter()
-    sim = silo.sim
-    if not resume:
-        state.label = label or "+".join(Path(e["name"]).stem for e in scene["grains"]["shape"])
-    name = state.label
-    run, clog_cfg = scene["run"], scene["clogs"]
-    if not resume:
-        bar = _bar(progress, f"{name}: filling", total=silo.grains.count, unit="grains")
-        silo.fill(progress=(lambda k, n: bar.update(k - bar.n)) if bar else None)
         if bar:
             bar.close()
         state.fill_seconds = time.perf_counter() - wall_start
         state.packing = silo.packing_fraction()
+        out = RunDirectory(out_dir, overwrite=overwrite)
+        out.write_text("config.toml", dump_scene(scene))
+    wall_start = time.perf_counter()
+    sim = silo.sim
+    name = state.label
+    run, clog_cfg = scene["run"], scene["clogs"]
+    if not resume:
         out.open_trajectory(sim.unique_shapes, sim.shape_of, silo.labels)
         silo.open()
         out.set_attr("t_open", silo.t_open)

@@ -37,6 +37,22 @@ def _edge_inverse_squared_lengths(packed):
     return out
 
 
+def _per_grain(name, values, n, tail):
+    """``values`` as an array of shape (n, *tail) — one entry per grain — or a one-line
+    ConfigError saying what was given (n None: any count)."""
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"add_grains [{name}]: expected numbers, got {values!r:.60}") from None
+    if tail and arr.ndim == 1 and arr.shape == tail:
+        arr = arr[None]  # a single position or velocity
+    if arr.shape[1:] != tail or (n is not None and len(arr) != n):
+        want = f"{n if n is not None else 'N'}" + "".join(f" × {t}" for t in tail)
+        raise ConfigError(f"add_grains [{name}]: expected {want} values (one per grain), got "
+                          f"shape {arr.shape}")
+    return arr
+
+
 def _vec2(name, value):
     v = np.asarray(value, dtype=float).reshape(-1)
     if v.shape != (2,) or not np.isfinite(v).all():
@@ -152,16 +168,17 @@ class Simulation:
     def add_grains(self, shapes, positions, angles=None, velocities=None, omegas=None,
                    density=1.0):
         """Add many grains (one shape for all, or one per grain); returns their indices."""
-        positions = np.asarray(positions, dtype=float).reshape(-1, 2)
+        positions = _per_grain("positions", positions, None, (2,))
         n = len(positions)
         shapes = [shapes] * n if isinstance(shapes, Shape) else list(shapes)
         if len(shapes) != n:
             raise ConfigError(f"add_grains [shapes]: {len(shapes)} shapes for {n} positions")
-        angles = np.zeros(n) if angles is None else np.asarray(angles, float).reshape(n)
+        angles = np.zeros(n) if angles is None else _per_grain("angles", angles, n, ())
         velocities = (np.zeros((n, 2)) if velocities is None
-                      else np.asarray(velocities, float).reshape(n, 2))
-        omegas = np.zeros(n) if omegas is None else np.asarray(omegas, float).reshape(n)
-        density = np.broadcast_to(np.asarray(density, float), (n,))
+                      else _per_grain("velocities", velocities, n, (2,)))
+        omegas = np.zeros(n) if omegas is None else _per_grain("omegas", omegas, n, ())
+        density = (np.full(n, float(density)) if np.ndim(density) == 0
+                   else _per_grain("density", density, n, ()))
         for name, arr in (("positions", positions), ("angles", angles),
                           ("velocities", velocities), ("omegas", omegas), ("density", density)):
             if not np.isfinite(arr).all():

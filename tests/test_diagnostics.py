@@ -111,3 +111,20 @@ def test_kernel_choice_reports_the_cheapest_exact_path():
     choice = cows.kernel_choice()
     assert choice["contact_path"] == "vertex–edge spheropolygon"
     assert choice["rotation"] is True and choice["tangential_history"] is True
+
+
+def test_per_grain_arrays_of_the_wrong_length_are_named():
+    sim = sp.Simulation(model=MODEL)
+    pos = [(0.0, 0.0), (2.0, 0.0), (4.0, 0.0)]
+    with pytest.raises(ConfigError, match=r"add_grains \[angles\]: expected 3 values \(one per "
+                                          r"grain\), got shape \(2,\)"):
+        sim.add_grains(DISK, pos, angles=[0.0, 1.0])
+    with pytest.raises(ConfigError, match=r"\[velocities\]: expected 3 × 2 values"):
+        sim.add_grains(DISK, pos, velocities=[(0.0, 0.0)] * 4)
+    with pytest.raises(ConfigError, match=r"\[positions\]: expected N × 2 values"):
+        sim.add_grains(DISK, [0.0, 1.0, 2.0])
+    with pytest.raises(ConfigError, match=r"\[omegas\]: expected numbers"):
+        sim.add_grains(DISK, pos, omegas=["fast"] * 3)
+    assert sim.n_grains == 0  # nothing half-added
+    assert list(sim.add_grains(DISK, pos, angles=[0.0, 1.0, 2.0], density=[1, 2, 3])) == [0, 1, 2]
+    assert sim.add_grain(DISK, (6.0, 0.0)) == 3

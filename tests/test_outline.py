@@ -9,6 +9,7 @@ import shapely
 
 import spheropoly.shapes as sh
 from spheropoly.errors import OutlineFileError, ShapeError
+from spheropoly.shapes.outline import read_outline
 
 SQUARE = [(0, 0), (2, 0), (2, 2), (0, 2)]
 
@@ -223,3 +224,26 @@ def test_shape_is_immutable():
         s.vertices[0, 0] = 1.0
     with pytest.raises(AttributeError):
         s.radius = 3.0
+
+
+@pytest.mark.parametrize("header", ["x,y", '"X","Y"', "x_mm, y_mm"])
+def test_csv_with_a_header_line_reads_like_without(tmp_path, header):
+    plain, headed = tmp_path / "plain.csv", tmp_path / "headed.csv"
+    plain.write_text("0,0\n2,0\n2,1\n0,1\n")
+    headed.write_text(header + "\n0,0\n2,0\n2,1\n0,1\n")
+    assert read_outline(headed).equals(read_outline(plain))
+    assert read_outline(headed).area == pytest.approx(2.0)
+
+
+def test_a_file_with_two_grains_is_refused_but_a_speck_is_dropped(tmp_path):
+    import json
+
+    square = [[0, 0], [1, 0], [1, 1], [0, 1], [0, 0]]
+    speck = [[5, 5], [5.05, 5], [5.05, 5.05], [5, 5.05], [5, 5]]  # 0.25 % of the area
+    other = [[3, 0], [3.5, 0], [3.5, 0.5], [3, 0.5], [3, 0]]  # 25 %
+    p = tmp_path / "g.geojson"
+    p.write_text(json.dumps({"type": "MultiPolygon", "coordinates": [[square], [speck]]}))
+    assert read_outline(p).area == pytest.approx(1.0)
+    p.write_text(json.dumps({"type": "MultiPolygon", "coordinates": [[square], [other]]}))
+    with pytest.raises(OutlineFileError, match=r"holds 2 separate outlines \(areas 1, 0.25\)"):
+        read_outline(p)

@@ -51,7 +51,7 @@ def test_sweep_runs_records_failures_and_skips_finished_runs(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--quiet"]) == 0
     rows = _rows(out / "runs.csv")
     assert sorted(r["status"] for r in rows) == ["done", "done", "failed", "failed"]
-    assert all("do not fit" in r["error"] for r in rows if r["status"] == "failed")
+    assert all("can hold" in r["error"] for r in rows if r["status"] == "failed")
     agg = _rows(out / "aggregate.csv")
     assert [float(a["outlet"]) for a in agg] == [2.5, 3.0]
     assert all(int(a["clogs"]) == 3 for a in agg)

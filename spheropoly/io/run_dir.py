@@ -44,15 +44,22 @@ class RunDirectory:
     """Writer for one run's outputs (see module docstring)."""
 
     def __init__(self, path, overwrite=False):
-        self.path = Path(path)
-        if self.path.exists() and not self.path.is_dir():
-            raise ConfigError(f"--out {self.path}: exists and is not a folder; pick another path")
-        if self.path.is_dir() and any(self.path.iterdir()) and not overwrite:
-            raise ConfigError(f"--out {self.path}: folder exists and is not empty; nothing was "
-                              "written — pick a new folder or pass --overwrite")
+        self.path = self.check_free(path, overwrite)
         self.path.mkdir(parents=True, exist_ok=True)
         self._h5 = None
         self._exits = None
+
+    @staticmethod
+    def check_free(path, overwrite=False):
+        """Raise unless ``path`` may become a run directory (absent, empty, or ``overwrite``);
+        creates nothing. Returns the Path."""
+        path = Path(path)
+        if path.exists() and not path.is_dir():
+            raise ConfigError(f"--out {path}: exists and is not a folder; pick another path")
+        if path.is_dir() and any(path.iterdir()) and not overwrite:
+            raise ConfigError(f"--out {path}: folder exists and is not empty; nothing was "
+                              "written — pick a new folder or pass --overwrite")
+        return path
 
     def write_text(self, name, text):
         write_text_atomic(self.path / name, text)

@@ -123,6 +123,15 @@ class GrainMix:
             raise ConfigError(f"{source} [diameter]: grains of up to {biggest:.3g} across do "
                               f"not fit a silo {geometry.width:g} wide; make the silo wider "
                               "than 3 grains or the grains smaller")
+        # area-equivalent diameters: a grain's area is π d²/4 whatever its shape; no packing of
+        # equal disks is denser than π/(2√3) ≈ 0.907, and none of these fills a silo that way
+        area = self.count * math.pi / 4 * self.diameter ** 2 * (1 + self.dispersion ** 2 / 3)
+        if area > 0.8 * geometry.width * geometry.height:
+            fit = int(0.8 * geometry.width * geometry.height / (area / self.count))
+            raise ConfigError(f"{source} [count]: {self.count} grains of diameter "
+                              f"{self.diameter:g} cover {area:.3g} area units, more than a "
+                              f"{geometry.width:g} × {geometry.height:g} silo can hold; use at "
+                              f"most ~{fit} grains or a larger silo")
         largest = self.diameter * (1 + self.dispersion)
         if largest >= geometry.outlet:
             raise ConfigError(f"{source} [diameter]: grains up to {largest:.3g} in diameter can "

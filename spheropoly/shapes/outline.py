@@ -6,12 +6,15 @@ Formats, each through the library that already reads it:
   * ``.json`` — a list of ``[x, y]`` points, or ``{"outline": [[x, y], ...], ...}``, or a GeoJSON
     object;
   * ``.geojson`` and ``.wkt`` — shapely;
-  * ``.svg`` and ``.dxf`` — trimesh.path (the largest closed path; SVG's y axis, which points
-    down, is flipped so that the picture is upright);
+  * ``.svg`` and ``.dxf`` — trimesh.path (SVG's y axis, which points down, is flipped so that
+    the picture is upright);
   * ``.stl``, ``.obj``, ``.ply``, ``.off`` — a mesh (trimesh): its silhouette seen along
     ``mesh_normal`` (default) or its planar section through the mesh centroid.
 
-Everything returns a valid shapely ``Polygon`` without holes, in the file's own units [length].
+A point file may start with a header line of column names (``x,y``). A file must hold one
+grain: several closed outlines of comparable size are refused (which one is meant?); specks
+below 1 % of the largest area are dropped as export debris. Everything returns a valid shapely
+``Polygon`` without holes, in the file's own units [length].
 """
 
 import json
@@ -56,7 +59,7 @@ def _single_polygon(geom, source, what="geometry"):
     if not polys:
         raise OutlineFileError(f"{where(source)}the {what} is a {geom.geom_type}, not a closed "
                                "outline; give a Polygon (closed ring of points)")
-    poly = max(polys, key=lambda p: p.area)
+    poly = _largest(polys, source, what)
     if not poly.is_valid:
         raise OutlineFileError(f"{where(source)}the outline is not a valid polygon "
                                f"({shapely.is_valid_reason(poly)}); fix the self-intersection")
@@ -68,15 +71,52 @@ def _single_polygon(geom, source, what="geometry"):
     return shapely.Polygon(_clean_vertices(np.asarray(poly.exterior.coords), source))
 
 
-def _read_points_text(path):
-    data_lines = [ln for ln in path.read_text().splitlines() if not ln.lstrip().startswith("#")]
-    delimiter = "," if any("," in ln for ln in data_lines) else None
+def _is_header(line, delimiter):
+    """A first line of names (``x,y``, ``"X","Y"``), as most tools write, not of numbers."""
+    tokens = [t.strip().strip('"').strip("'") for t in line.split(delimiter) if t.strip()]
+    if not tokens:
+        return False
     try:
-        pts = np.loadtxt(path, delimiter=delimiter, comments="#", ndmin=2)
+        [float(t) for t in tokens]
+    except ValueError:
+        return all(t.replace("_", "").replace(" ", "").isalnum() and not t[0].isdigit()
+                   for t in tokens)
+    return False
+
+
+def _read_points_text(path):
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise OutlineFileError(f"{path}: not a text file; write one 'x y' or 'x,y' pair per "
+                               "line") from None
+    data_lines = [ln for ln in text.splitlines()
+                  if ln.strip() and not ln.lstrip().startswith("#")]
+    delimiter = "," if any("," in ln for ln in data_lines) else None
+    header = bool(data_lines) and _is_header(data_lines[0], delimiter)
+    if header:
+        data_lines = data_lines[1:]
+    if not data_lines:
+        raise OutlineFileError(f"{path}: holds no points; write one 'x y' or 'x,y' pair per "
+                               "line")
+    try:
+        pts = np.loadtxt(data_lines, delimiter=delimiter, comments="#", ndmin=2)
     except ValueError as exc:
         raise OutlineFileError(f"{path}: cannot read numbers ({exc}); "
                                "write one 'x y' or 'x,y' pair per line") from None
     return _polygon_from_points(pts, path)
+
+
+def _largest(polys, source, what):
+    """The one outline of a file: refuse several of comparable size (which grain is meant?);
+    specks below 1 % of the largest area (export debris) are dropped."""
+    polys = sorted(polys, key=lambda p: p.area, reverse=True)
+    if len(polys) > 1 and polys[1].area >= 0.01 * polys[0].area:
+        areas = ", ".join(f"{p.area:.3g}" for p in polys[:4])
+        raise OutlineFileError(f"{where(source)}the {what} holds {len(polys)} separate outlines "
+                               f"(areas {areas}{', …' if len(polys) > 4 else ''}); keep the "
+                               "one grain you mean and delete the others")
+    return polys[0]
 
 
 def _read_json(path):
@@ -122,7 +162,7 @@ def _read_path_file(path):
     if not polys:
         raise OutlineFileError(f"{path}: no closed path found; draw the grain as one closed path "
                                "(in SVG: a <path> ending in 'Z', a <polygon> or a <rect>)")
-    poly = max(polys, key=lambda p: p.area)
+    poly = _largest(polys, path, "drawing")
     if path.suffix.lower() == ".svg":
         poly = shapely.affinity.scale(poly, 1.0, -1.0, origin=(0, 0))  # SVG y points down
     return _single_polygon(poly, path, "drawing")
