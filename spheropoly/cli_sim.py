@@ -133,6 +133,42 @@ def _cmd_sweep(args):
     return 0
 
 
+def _trajectory_of(run_dir):
+    from .io.trajectory import Trajectory
+
+    folder = Path(run_dir)
+    path = folder / "trajectory.h5" if folder.is_dir() else folder
+    if not path.is_file():
+        raise ConfigError(f"{run_dir}: no trajectory.h5 there; give a run directory of "
+                          "`spheropoly run` (or a trajectory file)")
+    return Trajectory(path)
+
+
+def _cmd_render(args):
+    from .viz.movie import render
+
+    with _trajectory_of(args.run) as traj:
+        folder = Path(args.run) if Path(args.run).is_dir() else Path(args.run).parent
+        out = Path(args.out) if args.out else folder / "movie.mp4"
+        path, frames = render(traj, out, color_by=args.color_by, chains=args.chains,
+                              every=args.every, fps=args.fps, width_px=args.width,
+                              overwrite=args.overwrite, progress=not args.quiet)
+    print(f"wrote {path} ({frames} frames)")
+    return 0
+
+
+def _cmd_export(args):
+    from .io.export import FORMATS, export
+
+    if args.format not in FORMATS:
+        raise ConfigError(f"--format {args.format}: unknown; use one of " + ", ".join(FORMATS))
+    with _trajectory_of(args.run) as traj:
+        path, frames = export(traj, args.out, args.format, every=args.every,
+                              overwrite=args.overwrite)
+    print(f"wrote {path} ({frames} frame{'s' if frames != 1 else ''}, {args.format})")
+    return 0
+
+
 def add_commands(sub):
     run = sub.add_parser("run", help="run a scene described in a TOML file")
     run.add_argument("scene", nargs="?", help="scene file (see docs/scene-files.md)")
@@ -184,6 +220,34 @@ def add_commands(sub):
                        help="discharge time budget per run (overrides [campaign] max_time)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
+
+    from .viz.movie import COLOR_BY
+
+    render = sub.add_parser("render", help="a movie of a run: true grain shapes, walls, time "
+                                           "stamp, scale bar, force chains")
+    render.add_argument("run", help="run directory (or its trajectory.h5)")
+    render.add_argument("--out", help="movie.mp4, movie.gif or frames/ (PNG frames); default "
+                                      "RUN/movie.mp4")
+    render.add_argument("--color-by", default="shape", choices=COLOR_BY)
+    render.add_argument("--chains", action="store_true",
+                        help="draw force chains (line width ∝ the pair's contact force)")
+    render.add_argument("--every", type=int, default=1, help="use every k-th saved frame")
+    render.add_argument("--fps", type=float, default=20.0, help="frames per second")
+    render.add_argument("--width", type=int, default=720, help="width in pixels")
+    render.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    render.add_argument("--quiet", action="store_true", help="no progress bar")
+    render.set_defaults(func=_cmd_render)
+
+    export = sub.add_parser("export", help="frames for OVITO / LAMMPS / ASE: extended XYZ, "
+                                           "LAMMPS dump, LAMMPS body data file")
+    export.add_argument("run", help="run directory (or its trajectory.h5)")
+    export.add_argument("--format", required=True,
+                        help="xyz (extended XYZ), lammps-dump, lammps-data (body "
+                             "rounded/polygon, the last frame)")
+    export.add_argument("--out", required=True, help="file to write")
+    export.add_argument("--every", type=int, default=1, help="every k-th frame (xyz, dump)")
+    export.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    export.set_defaults(func=_cmd_export)
 
     bench = sub.add_parser("bench", help="particle-steps per second on the settling benchmark")
     bench.add_argument("--shape", action="append", help="disk, hexagon, cow (default: all)")

@@ -134,10 +134,9 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
     name = state.label
     run, clog_cfg = scene["run"], scene["clogs"]
     if not resume:
-        out.open_trajectory(sim.unique_shapes, sim.shape_of, silo.labels)
         silo.open()
-        out.set_attr("t_open", silo.t_open)
-        out.save_frame(sim.time, sim.positions, sim.angles, sim.active)
+        out.open_trajectory(sim, silo.labels, attrs=_geometry_attrs(silo))
+        out.save_frame(sim)
         state.frames = 1
         _save_checkpoint(out.path, scene, silo, state, wall_start)
     save_every = int(run["save_every"])
@@ -159,7 +158,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
             _check(silo, state, clog_cfg, snapshot_at)
         if target % save_every == 0 or target == total_steps or state.ended_by != "duration":
             _write_new_exits(out, silo, state)
-            out.save_frame(sim.time, sim.positions, sim.angles, sim.active)
+            out.save_frame(sim)
             state.frames += 1
         if target % ckpt_every == 0:
             _write_new_exits(out, silo, state)
@@ -179,6 +178,14 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
     out.close()
     return {"summary": summary, "times": silo.exits()["time"], "snapshot": state.snapshot,
             "silo": silo, "out": out.path}
+
+
+def _geometry_attrs(silo):
+    """What a picture of the silo needs besides the walls: the opening time, the outlet."""
+    g = silo.geometry
+    lo, hi = g.outlet_corners
+    return {"t_open": silo.t_open, "outlet": g.outlet, "outlet_left": lo, "outlet_right": hi,
+            "width": g.width, "height": g.height, "grain_diameter": silo.grains.diameter}
 
 
 def _next(steps, every):

@@ -15,7 +15,7 @@ import numpy as np
 from .errors import ConfigError, SimulationError
 from .kernels import integrate as K
 from .kernels.broadphase import build_edge_grids
-from .kernels.contact import CORE_CROSSING
+from .kernels.contact import CORE_CROSSING, KIND_WALL
 from .model import ContactModel
 from .shapes import Shape, pack_shapes
 
@@ -657,6 +657,18 @@ class Simulation:
                 f"{self.skin_rule[0]:.3g}–{self.skin_rule[1]:.3g}"),
             "threads": numba.get_num_threads(),
         }
+
+    def contact_forces(self):
+        """Pairs in contact after the last force step: ``i`` (grain), ``j`` (grain, or wall
+        index where ``wall`` is True), ``force`` [k, 2] — the total force on i from j over the
+        pair's contact points [force]."""
+        self.ensure_built()
+        n = int(self.counts[0])
+        on = self.pair_out[:n, 7] > 0
+        return {"i": self.pair_i[:n][on].astype(np.int64),
+                "j": self.pair_j[:n][on].astype(np.int64),
+                "wall": self.pair_kind[:n][on] == KIND_WALL,
+                "force": self.pair_out[:n][on, :2].copy()}
 
     def contact_count(self):
         """Number of pairs with at least one active contact after the last force step."""

@@ -7,8 +7,8 @@ unless asked (``overwrite=True``).
 Layout::
 
     DIR/config.toml      the scene as run, with all defaults filled in
-    DIR/trajectory.h5    /time [F], /positions [F, N, 2], /angles [F, N], /active [F, N];
-                         /shapes/k/vertices, attrs radius, name; /grain_shape [N]; units in attrs
+    DIR/trajectory.h5    frames of positions, angles, velocities, spins, active flags, walls
+                         on/off and the contact forces; the shapes (spheropoly.io.trajectory)
     DIR/exits.csv        time,grain,shape,vx,vy  (time since the gate opened)
     DIR/summary.json     version, seed, model, dt, kernel choice, timings, accounting, results
     DIR/checkpoint.pkl   the state to continue from (``spheropoly run --resume DIR``)
@@ -23,22 +23,12 @@ import json
 import os
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from ..errors import ConfigError
+from .trajectory import TrajectoryWriter, complete_frames
 
 __all__ = ["RunDirectory", "write_csv_atomic", "write_text_atomic", "complete_frames"]
-
-FRAME_DATASETS = ("positions", "angles", "active")  # written before "time"
-
-
-def complete_frames(h5):
-    """Number of complete frames in an open trajectory file."""
-    t = h5["time"][:]
-    bad = np.flatnonzero(~np.isfinite(t))
-    return int(bad[0]) if len(bad) else len(t)
-
 
 class RunDirectory:
     """Writer for one run's outputs (see module docstring)."""
@@ -67,41 +57,13 @@ class RunDirectory:
     def write_summary(self, summary):
         self.write_text("summary.json", json.dumps(summary, indent=2, default=_jsonable))
 
-    def open_trajectory(self, shapes, grain_shape, labels):
-        """Create trajectory.h5 for N grains of the given unique shapes."""
-        # no file lock: a reader (a plot, a movie, a check) may look at a running trajectory
-        f = h5py.File(self.path / "trajectory.h5", "w", locking=False)
-        n = len(grain_shape)
-        f.attrs["description"] = "spheropoly trajectory: one frame every save_every steps"
-        f.attrs["units"] = "lengths [length], angles [rad], time [time]"
-        for name, shape in (("positions", (0, n, 2)), ("angles", (0, n))):
-            f.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:], dtype="f8",
-                             chunks=(1,) + shape[1:])
-        f.create_dataset("active", shape=(0, n), maxshape=(None, n), dtype="u1", chunks=(1, n))
-        f.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,),
-                         fillvalue=np.nan)
-        f["time"].attrs["meaning"] = "simulation time; the gate opened at attrs['t_open']"
-        group = f.create_group("shapes")
-        for k, s in enumerate(shapes):
-            g = group.create_group(str(k))
-            g.create_dataset("vertices", data=s.vertices)
-            g.attrs["radius"] = s.radius
-            g.attrs["name"] = s.name
-        f.create_dataset("grain_shape", data=np.asarray(grain_shape, dtype=np.int64))
-        f.create_dataset("grain_label", data=np.array(labels, dtype=h5py.string_dtype()))
-        f.flush()
-        self._h5 = f
-        return f
+    def open_trajectory(self, sim, labels, attrs=None):
+        """Create trajectory.h5 for the grains and walls of ``sim`` (spheropoly.io.trajectory)."""
+        self._h5 = TrajectoryWriter(self.path / "trajectory.h5", sim, labels, attrs)
+        return self._h5
 
-    def save_frame(self, time, positions, angles, active):
-        f = self._h5
-        k = f["time"].shape[0]
-        for name, value in (("positions", positions), ("angles", angles), ("active", active),
-                            ("time", time)):  # time last: it marks the frame complete
-            ds = f[name]
-            ds.resize(k + 1, axis=0)
-            ds[k] = value
-        f.flush()
+    def save_frame(self, sim):
+        return self._h5.save(sim)
 
     @classmethod
     def reopen(cls, path, frames, exits):
@@ -109,19 +71,7 @@ class RunDirectory:
         ``frames`` frames, exits.csv to ``exits`` rows; later writes append."""
         self = cls.__new__(cls)
         self.path = Path(path)
-        try:
-            f = h5py.File(self.path / "trajectory.h5", "a", locking=False)
-        except OSError as exc:
-            raise ConfigError(f"{self.path / 'trajectory.h5'}: cannot be opened to continue "
-                              f"({exc}); run the scene again") from None
-        if f["time"].shape[0] < frames:
-            f.close()
-            raise ConfigError(f"{self.path / 'trajectory.h5'}: has fewer frames than its "
-                              "checkpoint; the run directory was changed — run the scene again")
-        for name in (*FRAME_DATASETS, "time"):
-            f[name].resize(frames, axis=0)
-        f.flush()
-        self._h5 = f
+        self._h5 = TrajectoryWriter.reopen(self.path / "trajectory.h5", frames)
         csv_path = self.path / "exits.csv"
         lines = (csv_path.read_text().splitlines(keepends=True) if csv_path.is_file()
                  else ["time,grain,shape,vx,vy\r\n"])
@@ -135,8 +85,7 @@ class RunDirectory:
 
     def set_attr(self, key, value):
         if self._h5 is not None:
-            self._h5.attrs[key] = value
-            self._h5.flush()
+            self._h5.set_attr(key, value)
 
     def append_exits(self, times, grains, labels, vx, vy):
         new = self._exits is None

@@ -1,9 +1,9 @@
 """Shapes: spheropolygons (polygon ⊕ disk) with exact mass properties, outline files, packing.
 
 >>> import spheropoly.shapes as shapes
->>> d = shapes.disk(0.5)
+>>> d = shapes.disk(0.5)   # area π r², polar second moment π r⁴/2 about the centroid
 >>> round(d.area, 6), round(d.second_moment, 6)
-(0.785398, 0.19635)
+(0.785398, 0.098175)
 """
 
 from .library import library_dir, library_names, load
