@@ -69,9 +69,10 @@ def _cmd_silo(args):
                               overwrite=args.overwrite)
     print()
     print(table)
+    movies = ", ".join(sorted(p.name for p in out.glob("movie-*.mp4")))
     print(f"report: {out}/table.md, table.csv, clogs.png, discharge.png, ccdf.png, "
-          f"mean_avalanche.png, jamming.png; one campaign folder per shape and outlet in "
-          f"{out}/runs/")
+          f"mean_avalanche.png, jamming.png, {movies}; one campaign folder per shape and "
+          f"outlet in {out}/runs/")
     return 0
 
 

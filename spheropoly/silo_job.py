@@ -135,7 +135,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
     run, clog_cfg = scene["run"], scene["clogs"]
     if not resume:
         silo.open()
-        out.open_trajectory(sim, silo.labels, attrs=_geometry_attrs(silo))
+        out.open_trajectory(sim, silo.labels, attrs=geometry_attrs(silo))
         out.save_frame(sim)
         state.frames = 1
         _save_checkpoint(out.path, scene, silo, state, wall_start)
@@ -180,7 +180,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
             "silo": silo, "out": out.path}
 
 
-def _geometry_attrs(silo):
+def geometry_attrs(silo):
     """What a picture of the silo needs besides the walls: the opening time, the outlet."""
     g = silo.geometry
     lo, hi = g.outlet_corners

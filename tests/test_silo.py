@@ -219,7 +219,7 @@ def test_main_job_compares_clogging_of_disks_and_cows(tmp_path, capsys):
     assert "| disk | 2.4 | 2 |" in printed and "| cow | 2.8 | 2 |" in printed
     for name in ("table.md", "table.csv", "clogs.png", "discharge.png", "ccdf.png",
                  "ccdf.csv", "mean_avalanche.png", "jamming.png", "runs.csv", "aggregate.csv",
-                 "comparison.json"):
+                 "comparison.json", "movie-disk-D2.8.mp4", "movie-cow-D2.8.mp4"):
         assert (out / name).is_file(), name
     rows = list(csv.DictReader(open(out / "table.csv")))
     assert [(r["shape"], float(r["outlet"])) for r in rows] == [  # shapes in the order asked

@@ -20,6 +20,8 @@ come, each file replaced atomically, so a killed campaign keeps every finished a
 * ``campaign.json``: the summary so far;
 * ``first_clog.npz``: the state at the first permanent clog (positions, angles, active, the
   arch's grains) for pictures;
+* ``trajectory.h5`` (with ``movie_time`` > 0): a frame per check for the first ``movie_time``
+  of discharge, for a movie (spheropoly.io.trajectory);
 * ``checkpoint.pkl``: everything needed to continue — the silo (positions, angles,
   velocities, spins, contact springs and neighbour lists, time, exit events, the random
   state, the reinjection and lift bookkeeping) and the campaign's counters; written after
@@ -48,7 +50,8 @@ from ..analysis.clogging import jamming_probability, mean_avalanche
 from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import resolve_scene
-from ..silo_job import build_silo
+from ..io.trajectory import TrajectoryWriter
+from ..silo_job import build_silo, geometry_attrs
 
 __all__ = ["ClogRules", "run_campaign", "CHECKPOINT"]
 
@@ -71,6 +74,7 @@ class ClogRules:
     tau: float = 0.5  # gaps longer than this are (temporary) clogs [time]
     check_every: float = 0.05  # how often the clog rules are checked [time]
     checkpoint_seconds: float = 60.0  # wall time between checkpoints within an avalanche [s]
+    movie_time: float = 0.0  # record trajectory.h5 (a frame per check) for this long [time]
 
     def check(self, source="campaign"):
         if not isinstance(self.clogs, int) or isinstance(self.clogs, bool) or self.clogs < 1:
@@ -82,6 +86,10 @@ class ClogRules:
                     and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{source} [{name}]: must be a finite number > 0, got "
                                   f"{value!r}")
+        if not (isinstance(self.movie_time, (int, float)) and math.isfinite(self.movie_time)
+                and self.movie_time >= 0):
+            raise ConfigError(f"{source} [movie_time]: must be a finite number ≥ 0, got "
+                              f"{self.movie_time!r}")
         if self.restart not in ("local", "global"):
             raise ConfigError(f"{source} [restart]: {self.restart!r}; use 'local' or 'global'")
         if self.check_every > self.rest_time:
@@ -113,6 +121,7 @@ class _Progress:
     avalanche: int = 0
     ended_by: str = "clogs"
     pending_restart: bool = False  # a clog was recorded; its restart is still to do
+    movie_frames: int = 0  # frames in trajectory.h5
 
 
 def _restart(silo, scene, rules, state, seed):
@@ -157,7 +166,7 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
         silo = build_silo(scene)  # validates the whole scene before anything is written
         out.mkdir(parents=True, exist_ok=True)
         for stale in ("avalanches.csv", "exits.csv", "campaign.json", "first_clog.npz",
-                      CHECKPOINT):
+                      "trajectory.h5", CHECKPOINT):
             (out / stale).unlink(missing_ok=True)
         state = _Progress()
     seed = int(scene["run"]["seed"])
@@ -170,6 +179,9 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
                    dynamic_ncols=True, leave=False)
     last_checkpoint = time.perf_counter()
     state.ended_by = "clogs"
+    movie = None
+    if rules.movie_time > 0 and state.movie_frames:
+        movie = TrajectoryWriter.reopen(out / "trajectory.h5", state.movie_frames)
 
     def save():
         _write(out, scene, rules, state, silo, wall_start)
@@ -186,12 +198,20 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
             state.start = state.last_exit = silo.sim.time
             state.seen = state.avalanche = 0
             state.rest_clock = 0.0
+            if rules.movie_time > 0 and state.silos == 1:
+                movie = TrajectoryWriter(out / "trajectory.h5", silo.sim, silo.labels,
+                                         attrs=geometry_attrs(silo))
+                movie.save(silo.sim)
+                state.movie_frames = 1
         sim = silo.sim
         if state.discharge_before + (sim.time - silo.t_open) >= rules.max_time:
             state.ended_by = "max_time"
             break
         sim.run(until=sim.time + rules.check_every)
         silo.recycle()
+        if movie is not None and state.silos == 1 and sim.time - silo.t_open <= rules.movie_time:
+            movie.save(sim)
+            state.movie_frames += 1
         events = sim.exit_events()["time"]
         new = events[state.seen:]
         if len(new):
@@ -240,6 +260,8 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
         last_checkpoint = time.perf_counter()
     if bar:
         bar.close()
+    if movie is not None:
+        movie.close()
     save()
     return json.loads((out / "campaign.json").read_text())
 

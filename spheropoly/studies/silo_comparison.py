@@ -9,6 +9,8 @@ per campaign). The report folder holds:
   temporary clogs, wall time per clog;
 * ``clogs.png``: the first permanent clog of each campaign, zoomed on the outlet;
 * ``discharge.png``: grains out against discharge time, a tick at each permanent clog;
+* ``movie-<shape>-D<outlet>.mp4``: the first ten time units of each shape's campaign at the
+  middle outlet (discharge, the first clogs and restarts);
 * ``ccdf.png``, ``mean_avalanche.png``, ``jamming.png`` with their CSVs (and ``fits.json``: the
   Thomas–Durian fit of ⟨s⟩(D) per shape once three outlets or more are given);
 * ``runs/<name>/``: each campaign's folder (avalanches, exits, checkpoint), ``runs.csv``,
@@ -51,6 +53,8 @@ DEFAULT_OUTLETS = (2.5, 3.0, 3.5)
 #: Permanent clogs per shape and outlet.
 DEFAULT_CLOGS = 10
 MARKER = "comparison.json"
+#: Discharge time at the start of each campaign recorded for the movies [time].
+MOVIE_TIME = 10.0
 
 
 def comparison_points(shapes, outlets, scene):
@@ -105,7 +109,8 @@ def run_comparison(out, *, shapes=("disk", "cow"), outlets=DEFAULT_OUTLETS, clog
     scene = copy.deepcopy(DEFAULT_SCENE if scene is None else scene)
     resolve_scene({**scene, "silo": {**scene["silo"], "outlet": min(outlets, default=1.0)}},
                   source="spheropoly silo")
-    rules = ClogRules(clogs=clogs, max_time=max_time).check(source="spheropoly silo")
+    rules = ClogRules(clogs=clogs, max_time=max_time,
+                      movie_time=MOVIE_TIME).check(source="spheropoly silo")
     settings = {"scene": scene, "shapes": list(shapes), "outlets": [float(d) for d in outlets],
                 "clogs": clogs, "max_time": max_time}
     points, keys = comparison_points(settings["shapes"], settings["outlets"], scene)
@@ -138,8 +143,31 @@ def run_comparison(out, *, shapes=("disk", "cow"), outlets=DEFAULT_OUTLETS, clog
                        "times": times, "clogs": clog_times, "end": end})
     save_clog_snapshots(panels, out / "clogs.png")
     save_campaign_discharge(curves, out / "discharge.png")
-    text = _write_table(out, aggregate, scene, rules)
+    movies = _movies(out, points, rules, settings, progress)
+    text = _write_table(out, aggregate, scene, rules, movies)
     return aggregate, text
+
+
+def _movies(out, points, rules, settings, progress):
+    """A movie of the first MOVIE_TIME of each shape's campaign at the middle outlet."""
+    from ..io.trajectory import Trajectory
+    from ..viz.movie import render
+
+    outlets = sorted(settings["outlets"])
+    middle = outlets[len(outlets) // 2]
+    made = []
+    for label, point in points:
+        if point["silo"]["outlet"] != middle:
+            continue
+        folder = out / "runs" / run_name(label, point, rules)
+        shape = Path(point["grains"]["shape"][0]["name"]).stem
+        target = out / f"movie-{shape}-D{middle:g}.mp4"
+        if not (folder / "trajectory.h5").is_file():
+            continue
+        with Trajectory(folder / "trajectory.h5") as traj:
+            render(traj, target, width_px=480, overwrite=True, progress=progress)
+        made.append(target.name)
+    return made
 
 
 def _clog_snapshot(folder, scene):
@@ -165,7 +193,7 @@ def _exits(folder):
     return times, clogs[:, 0], end
 
 
-def _write_table(out, aggregate, scene, rules):
+def _write_table(out, aggregate, scene, rules, movies=()):
     fields = ["shape", "outlet", "clogs", "mean_avalanche", "mean_avalanche_error",
               *[f"J_{n}{x}" for n in JAMMING_N for x in ("", "_low", "_high")],
               "flow_rate", "flow_rate_error", "temporary_clogs", "wall_seconds_per_clog"]
@@ -192,5 +220,6 @@ def _write_table(out, aggregate, scene, rules):
     text = header + "\n".join(lines) + "\n"
     write_text_atomic(out / "table.md", text + "\n![first clogs](clogs.png)\n\n"
                       "![discharge](discharge.png)\n\n![avalanche CCDFs](ccdf.png)\n\n"
-                      "![mean avalanche](mean_avalanche.png)\n")
+                      "![mean avalanche](mean_avalanche.png)\n\n"
+                      + "".join(f"Movie: [{m}]({m})\n\n" for m in movies))
     return text
