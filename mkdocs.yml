@@ -14,6 +14,7 @@ nav:
   - Tutorials:
       - From an outline to a silo: tutorial.md
       - A jamming study: tutorial-jamming.md
+      - Flow and stress: tutorial-flow.md
   - Benchmarks: benchmarks.md
   - API summary: api.md
   - API reference: reference.md

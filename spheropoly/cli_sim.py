@@ -1,6 +1,7 @@
 """CLI commands that run simulations: ``run``, ``silo`` and ``bench``."""
 
 import copy
+import json
 import math
 from pathlib import Path
 
@@ -122,7 +123,24 @@ def _cmd_sweep(args):
         raise ConfigError(f"--workers {args.workers}: give a whole number ≥ 1")
     aggregate = run_sweep(args.sweep, args.out, workers=args.workers, scheduler=args.scheduler,
                           progress=not args.quiet,
-                          overrides={"clogs": args.clogs, "max_time": args.max_time})
+                          overrides={"clogs": args.clogs, "max_time": args.max_time,
+                                     "duration": args.duration})
+    if aggregate and "clogs" not in aggregate[0]:  # a flow study
+        print("| shape | outlet | runs | flow rate ± error [grains/time] |")
+        print("|---|---|---|---|")
+        for a in aggregate:
+            print(f"| {a['shape']} | {a['outlet']:g} | {a['runs']} | {a['flow_rate']:.3f} ± "
+                  f"{a['flow_rate_error']:.3f} |")
+        fits = json.loads((Path(args.out) / "beverloo.json").read_text())
+        for shape, fit in fits.items():
+            for name, f in fit.items():
+                if "C" in f:
+                    print(f"{shape} ({name} exponent): C = {f['C']:.3g} ± {f['C_error']:.2g}, "
+                          f"k = {f['k']:.2f} ± {f['k_error']:.2f}, n = {f['n']:.3f} ± "
+                          f"{f['n_error']:.3f}, chi2/dof = {f['chi2']:.1f}/{f['dof']}")
+        print(f"wrote {args.out}/runs.csv, aggregate.csv, beverloo.json, beverloo.csv, "
+              "beverloo.png")
+        return 0
     print("| shape | outlet | runs | clogs | <s> ± error | J_10 | J_30 | J_100 | flow rate |")
     print("|---|---|---|---|---|---|---|---|---|")
     for a in aggregate:
@@ -219,6 +237,9 @@ def add_commands(sub):
     sweep.add_argument("--clogs", type=int, help="clogs per run (overrides [campaign] clogs)")
     sweep.add_argument("--max-time", type=float,
                        help="discharge time budget per run (overrides [campaign] max_time)")
+    sweep.add_argument("--duration", type=float,
+                       help="discharge time per run of a [flow] study (overrides [flow] "
+                            "duration)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
 

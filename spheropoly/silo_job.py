@@ -16,6 +16,7 @@ import numpy as np
 
 from . import __version__
 from .analysis.discharge import avalanche_sizes, clogs, flow_rate
+from .analysis.flow import steady_flow
 from .errors import ConfigError
 from .io.run_dir import RunDirectory
 from .io.scene_file import dump_scene, resolve_scene
@@ -91,6 +92,13 @@ class _RunState:
     packing: float = float("nan")
     wall_before: float = 0.0  # wall time of earlier sessions [s]
     label: str = ""
+    # loads on the walls, sampled at every check: since the last frame, and over the run
+    wall_force: object = None  # [W, 2] sum [force]
+    wall_torque: object = None  # [W] sum [force·length]
+    wall_samples: int = 0
+    wall_force_total: object = None
+    wall_torque_total: object = None
+    wall_samples_total: int = 0
 
 
 def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snapshot_at=2.0,
@@ -126,6 +134,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
         if bar:
             bar.close()
         state.fill_seconds = time.perf_counter() - wall_start
+        state.wall_before = state.fill_seconds  # total wall time counts the fill
         state.packing = silo.packing_fraction()
         out = RunDirectory(out_dir, overwrite=overwrite)
         out.write_text("config.toml", dump_scene(scene))
@@ -158,7 +167,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
             _check(silo, state, clog_cfg, snapshot_at)
         if target % save_every == 0 or target == total_steps or state.ended_by != "duration":
             _write_new_exits(out, silo, state)
-            out.save_frame(sim)
+            out.save_frame(sim, _take_wall_loads(state))
             state.frames += 1
         if target % ckpt_every == 0:
             _write_new_exits(out, silo, state)
@@ -193,9 +202,36 @@ def _next(steps, every):
     return (steps // every + 1) * every
 
 
+def _take_wall_loads(state):
+    """The wall loads averaged since the last frame (None if none was sampled); resets."""
+    if not state.wall_samples:
+        return None
+    n = state.wall_samples
+    loads = (state.wall_force / n, state.wall_torque / n, n)
+    state.wall_force, state.wall_torque, state.wall_samples = None, None, 0
+    return loads
+
+
+def _sample_wall_loads(sim, state):
+    force, torque = sim.wall_loads()
+    if state.wall_force is None:
+        state.wall_force, state.wall_torque = np.zeros_like(force), np.zeros_like(torque)
+    if state.wall_force_total is None:
+        state.wall_force_total = np.zeros_like(force)
+        state.wall_torque_total = np.zeros_like(torque)
+    state.wall_force += force
+    state.wall_torque += torque
+    state.wall_samples += 1
+    state.wall_force_total += force
+    state.wall_torque_total += torque
+    state.wall_samples_total += 1
+
+
 def _check(silo, state, clog_cfg, snapshot_at):
-    """Recycle fallen grains, check the accounting and the clog rules (every check_every)."""
+    """Recycle fallen grains, check the accounting and the clog rules, sample the wall loads
+    (every check_every)."""
     sim = silo.sim
+    _sample_wall_loads(sim, state)
     silo.recycle()
     silo.check_accounting()
     state.checks += 1
@@ -237,9 +273,10 @@ def _summarize(silo, scene, state, name, wall_start):
                           "open_at_end": True, "static_arch": True})
     permanent = [c for c in clog_list if c["permanent"]]
     until = permanent[0]["start"] if permanent else None
-    # steady regime: while ≥ 30 % of the grains are still in a silo that is emptying
-    last_exit = None if silo.reinject else int(0.7 * silo.inserted)
-    q = flow_rate(times, until=until, last_exit=last_exit)
+    if silo.reinject:  # constant head: cut the start-up transient where MSER-5 puts it
+        q = steady_flow(times, until=until)
+    else:  # an emptying silo: the steady regime lasts while ≥ 30 % of its grains remain
+        q = flow_rate(times, until=until, last_exit=int(0.7 * silo.inserted))
     aval = avalanche_sizes(times, clog_cfg["tau"])
     return {
         "spheropoly_version": __version__,
@@ -267,10 +304,34 @@ def _summarize(silo, scene, state, name, wall_start):
         "temporary_clogs": sum(1 for c in clog_list if not c["permanent"]),
         "permanent_clog": bool(permanent),
         "avalanche_sizes": aval.tolist(),
+        "wall_loads": _wall_summary(silo, state),
         # an avalanche ends at a clog: with none, there is no avalanche size to report (the
         # exits of an unclogged run are not one), so None ("no clog" in the table)
         "mean_avalanche": float(aval.mean()) if clog_list else None,
     }
+
+
+def _wall_summary(silo, state):
+    """Per wall: its end points and the load of the grains on it, averaged over the samples
+    of the discharge — normal (along the wall's left normal, as for all
+    walls: (−t_y, t_x) for t the unit vector a → b) and tangential (along t) force [force],
+    torque about the midpoint [force·length]."""
+    sim = silo.sim
+    names = ["left", "right", "bottom left", "bottom right", "gate"]
+    out = []
+    n = max(state.wall_samples_total, 1)
+    for k in range(len(sim.wall_r)):
+        a, b = sim.wall_a[k], sim.wall_b[k]
+        t = (b - a) / np.hypot(*(b - a))
+        normal = np.array([-t[1], t[0]])
+        f = state.wall_force_total[k] / n if state.wall_force_total is not None else np.zeros(2)
+        out.append({"wall": names[k] if k < len(names) else str(k), "start": a.tolist(),
+                    "end": b.tolist(), "force": f.tolist(),
+                    "normal_force": float(f @ normal), "tangential_force": float(f @ t),
+                    "torque": float(state.wall_torque_total[k] / n)
+                    if state.wall_torque_total is not None else 0.0,
+                    "samples": state.wall_samples_total})
+    return out
 
 
 def _save_checkpoint(folder, scene, silo, state, wall_start):

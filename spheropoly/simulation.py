@@ -670,6 +670,27 @@ class Simulation:
                 "wall": self.pair_kind[:n][on] == KIND_WALL,
                 "force": self.pair_out[:n][on, :2].copy()}
 
+    def wall_loads(self):
+        """What the grains exert on each wall now: force [W, 2] in the box frame [force] and
+        torque about the wall's midpoint [W] [force·length]. The lever of a contact is the
+        point of the wall segment nearest the grain's centre (exact for disks; for other
+        shapes the torque is that of the resultant at that point)."""
+        c = self.contact_forces()
+        w = len(self.wall_r)
+        force, torque = np.zeros((w, 2)), np.zeros(w)
+        if not c["wall"].any():
+            return force, torque
+        i, j = c["i"][c["wall"]], c["j"][c["wall"]]
+        on_wall = -c["force"][c["wall"]]  # the grains push the wall back
+        np.add.at(force, j, on_wall)
+        a, b = self.wall_a[j], self.wall_b[j]
+        ab = b - a
+        t = np.clip(((self.pos[i] - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-300),
+                    0.0, 1.0)
+        lever = a + t[:, None] * ab - 0.5 * (a + b)
+        np.add.at(torque, j, lever[:, 0] * on_wall[:, 1] - lever[:, 1] * on_wall[:, 0])
+        return force, torque
+
     def contact_count(self):
         """Number of pairs with at least one active contact after the last force step."""
         return int((self.pair_out[:self.counts[0], 7] > 0).sum())

@@ -212,7 +212,7 @@ def test_main_job_compares_clogging_of_disks_and_cows(tmp_path, capsys):
     """The main job at smoke size: two shapes × two outlets, two clogs each, on a local
     cluster; then continued to three clogs (the finished clogs are kept, not rerun)."""
     out = tmp_path / "report"
-    argv = ["silo", "--count", "120", "--width", "10", "--outlet", "2.4", "--outlet", "2.8",
+    argv = ["silo", "--count", "80", "--width", "8", "--outlet", "2.4", "--outlet", "2.8",
             "--clogs", "2", "--out", str(out), "--quiet"]
     assert main(argv) == 0
     printed = capsys.readouterr().out

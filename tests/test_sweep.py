@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from spheropoly.cli import main
@@ -146,3 +147,48 @@ def test_the_example_sweep_at_smoke_size(tmp_path):
     agg = _rows(out / "aggregate.csv")
     assert sorted((a["shape"], float(a["outlet"])) for a in agg) == [
         ("cow", 2.5), ("cow", 3.0), ("disk", 2.5), ("disk", 3.0)]
+
+
+FLOW_SWEEP = """
+[base]
+silo = { width = 12.0, height = 30.0 }
+grains = { count = 120, dispersion = 0.1 }
+model = { kn = 1e5, restitution = 0.3, mu = 0.5 }
+[flow]
+duration = 5.0
+[grid]
+"silo.outlet" = [5.0, 6.0, 7.0, 9.0]
+"grains.shape" = ["disk"]
+"""
+
+
+def test_a_flow_study_gives_q_of_d_and_the_beverloo_fits(tmp_path, capsys):
+    import json
+
+    path = tmp_path / "flow.toml"
+    path.write_text(FLOW_SWEEP)
+    out = tmp_path / "study"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "disk (fixed exponent): C =" in printed
+    rows = list(csv.DictReader(open(out / "aggregate.csv")))
+    q = [float(r["flow_rate"]) for r in rows]
+    assert [float(r["outlet"]) for r in rows] == [5.0, 6.0, 7.0, 9.0]
+    assert all(np.diff(q) > 0), q  # wider outlets flow faster
+    assert all(float(r["flow_rate_error"]) > 0 for r in rows)
+    fits = json.loads((out / "beverloo.json").read_text())["disk"]
+    assert fits["fixed"]["n"] == 1.5 and fits["fixed"]["dof"] == 2
+    assert fits["free"]["dof"] == 1 and 0.5 < fits["free"]["n"] < 3.0
+    assert (out / "beverloo.png").is_file() and (out / "beverloo.csv").is_file()
+    # each run is a full run directory: trajectory with wall loads, summary with the cut
+    run = next((out / "runs").iterdir())
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["flow_rate"]["cut"] > 0 and summary["wall_loads"][2]["samples"] > 10
+    stamp = (out / "aggregate.csv").stat().st_mtime_ns, [
+        (d / "result.json").stat().st_mtime_ns for d in (out / "runs").iterdir()]
+    assert main(["sweep", str(path), "--out", str(out), "--quiet"]) == 0  # nothing reruns
+    assert [(d / "result.json").stat().st_mtime_ns for d in (out / "runs").iterdir()] \
+        == stamp[1]
+    assert main(["sweep", str(path), "--out", str(tmp_path / "x"), "--clogs", "3",
+                 "--quiet"]) == 2
+    assert "--clogs: applies to clogging campaigns" in capsys.readouterr().err

@@ -11,7 +11,7 @@ import pytest
 from spheropoly.cli import main
 
 ROOT = Path(__file__).parents[1]
-TUTORIALS = ["docs/tutorial.md", "docs/tutorial-jamming.md"]
+TUTORIALS = ["docs/tutorial.md", "docs/tutorial-jamming.md", "docs/tutorial-flow.md"]
 SMOKE_SWEEP = "--clogs 1 --max-time 20"
 # the command as the tutorial writes it → what this test runs (smaller, same code path), or
 # None with the test that covers it instead
@@ -30,6 +30,8 @@ SMOKE = {
     "spheropoly sweep examples/jamming_sweep.toml --out jamming":
         f"spheropoly sweep smoke_sweep.toml --out jamming {SMOKE_SWEEP} --quiet",
     "spheropoly sweep examples/jamming_sweep.toml --out jamming --workers 4": None,  # ditto
+    "spheropoly sweep examples/beverloo_sweep.toml --out beverloo":
+        "spheropoly sweep smoke_flow.toml --out beverloo --quiet",
     "spheropoly sweep study.toml --out /shared/study --scheduler tcp://head:8786": None,
     # ^ tests/test_sweep.py starts a scheduler and two workers and runs a sweep on them
 }
@@ -37,6 +39,8 @@ GRAIN_SVG = ('<svg xmlns="http://www.w3.org/2000/svg" width="10" height="10">'
              '<path d="M 0 0 L 8 0 L 8 3 L 4 5 L 0 3 Z"/></svg>')
 SMOKE_SCENE = ('silo = { width = 10.0, height = 20.0, outlet = 4.0 }\ngrains = { count = 40 }\n'
                'run = { duration = 0.4, save_every = 1000 }\n')
+SMOKE_FLOW_FILE = ('[base]\nsilo = { width = 8.0, height = 20.0 }\ngrains = { count = 50 }\n'
+                   '[flow]\nduration = 1.0\n[grid]\n"silo.outlet" = [3.0, 4.0, 5.0]\n')
 SMOKE_SWEEP_FILE = ('[base]\nsilo = { width = 8.0, height = 20.0 }\ngrains = { count = 60 }\n'
                     '[campaign]\nclogs = 1\n[grid]\n"silo.outlet" = [2.5]\n')
 
@@ -66,6 +70,7 @@ def test_tutorial_commands_run_at_smoke_size(tmp_path, monkeypatch):
     (tmp_path / "my_grain.svg").write_text(GRAIN_SVG)
     (tmp_path / "smoke.toml").write_text(SMOKE_SCENE)
     (tmp_path / "smoke_sweep.toml").write_text(SMOKE_SWEEP_FILE)
+    (tmp_path / "smoke_flow.toml").write_text(SMOKE_FLOW_FILE)
     for command in tutorial_commands():  # in the tutorials' order: later ones use earlier runs
         smoke = SMOKE[command]
         if smoke is None:

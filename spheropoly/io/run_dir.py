@@ -62,8 +62,8 @@ class RunDirectory:
         self._h5 = TrajectoryWriter(self.path / "trajectory.h5", sim, labels, attrs)
         return self._h5
 
-    def save_frame(self, sim):
-        return self._h5.save(sim)
+    def save_frame(self, sim, wall_loads=None):
+        return self._h5.save(sim, wall_loads)
 
     @classmethod
     def reopen(cls, path, frames, exits):

@@ -19,6 +19,10 @@ Layout (F frames, N grains, W walls, C contacts over all frames)::
     /shapes/k/vertices, attrs radius, name; /grain_shape [N]; /grain_label [N]
     /masses [N] [mass], /inertias [N] about the centroid [mass·length²]
     /walls [W, 5]             a_x, a_y, b_x, b_y, radius [length]
+    /wall_force [F, W, 2]     force of the grains on each wall, averaged since the previous
+                              frame (box frame) [force]
+    /wall_torque [F, W]       its torque about the wall's midpoint [force·length]
+    /wall_samples [F]         how many instants the averages hold (0: the instant itself)
 
 The file is written without a file lock, so a plot or a movie can read a running trajectory.
 """
@@ -33,7 +37,8 @@ from ..errors import ConfigError
 __all__ = ["TrajectoryWriter", "Trajectory", "complete_frames"]
 
 PER_FRAME = ("positions", "angles", "velocities", "omegas", "active", "wall_on",
-             "contact_start", "contact_count")  # all written before "time"
+             "wall_force", "wall_torque", "wall_samples", "contact_start",
+             "contact_count")  # all written before "time"
 CONTACTS = ("pair", "wall", "force")
 
 
@@ -69,6 +74,9 @@ class TrajectoryWriter:
         grow("omegas", (n,), "f8")
         grow("active", (n,), "u1")
         grow("wall_on", (w,), "u1")
+        grow("wall_force", (w, 2), "f8")
+        grow("wall_torque", (w,), "f8")
+        grow("wall_samples", (), "i8", rows=256)
         grow("contact_start", (), "i8", rows=256)
         grow("contact_count", (), "i8", rows=256)
         grow("contacts/pair", (2,), "i4", rows=4096)
@@ -116,9 +124,13 @@ class TrajectoryWriter:
         self._h5.attrs[key] = value
         self._h5.flush()
 
-    def save(self, sim):
-        """Append the current state of ``sim`` as a frame (time written last)."""
+    def save(self, sim, wall_loads=None):
+        """Append the current state of ``sim`` as a frame (time written last). ``wall_loads``:
+        (force [W, 2], torque [W], samples) averaged since the last frame; default the
+        instant's own (samples 0)."""
         f = self._h5
+        if wall_loads is None:
+            wall_loads = (*sim.wall_loads(), 0)
         k = f["time"].shape[0]
         c = sim.contact_forces()
         start = f["contacts/wall"].shape[0]
@@ -131,6 +143,8 @@ class TrajectoryWriter:
         for name, value in (("positions", sim.positions), ("angles", sim.angles),
                             ("velocities", sim.velocities), ("omegas", sim.omegas),
                             ("active", sim.active), ("wall_on", sim.wall_on),
+                            ("wall_force", wall_loads[0]), ("wall_torque", wall_loads[1]),
+                            ("wall_samples", wall_loads[2]),
                             ("contact_start", start), ("contact_count", m),
                             ("time", sim.time)):
             ds = f[name]
@@ -195,6 +209,9 @@ class Trajectory:
             out[name] = f[name][k] if name in f else np.zeros(tail)
         out["wall_on"] = f["wall_on"][k].astype(bool) if "wall_on" in f else \
             np.ones(len(self.walls), bool)
+        w = len(self.walls)
+        out["wall_force"] = f["wall_force"][k] if "wall_force" in f else np.zeros((w, 2))
+        out["wall_torque"] = f["wall_torque"][k] if "wall_torque" in f else np.zeros(w)
         if "contact_start" in f:
             a = int(f["contact_start"][k])
             b = a + int(f["contact_count"][k])

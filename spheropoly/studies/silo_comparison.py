@@ -162,9 +162,13 @@ def _movies(out, points, rules, settings, progress):
         folder = out / "runs" / run_name(label, point, rules)
         shape = Path(point["grains"]["shape"][0]["name"]).stem
         target = out / f"movie-{shape}-D{middle:g}.mp4"
-        if not (folder / "trajectory.h5").is_file():
+        source = folder / "trajectory.h5"
+        if not source.is_file():
             continue
-        with Trajectory(folder / "trajectory.h5") as traj:
+        if target.is_file() and target.stat().st_mtime >= source.stat().st_mtime:
+            made.append(target.name)  # a continued report: the movie is already there
+            continue
+        with Trajectory(source) as traj:
             render(traj, target, width_px=480, overwrite=True, progress=progress)
         made.append(target.name)
     return made

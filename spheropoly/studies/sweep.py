@@ -45,6 +45,7 @@ from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import SCHEMA, read_toml, resolve_scene
 from .campaign import EXTENSIBLE, ClogRules, run_campaign
+from .flow import FlowRules, aggregate_flow, beverloo_report, flow_row, run_flow
 
 __all__ = ["load_sweep", "expand", "run_sweep", "run_points", "finished", "JAMMING_N"]
 
@@ -57,19 +58,27 @@ def load_sweep(path, overrides=None):
     ``overrides``: ClogRules fields that replace the file's [campaign] (e.g. a smoke run)."""
     path = Path(path)
     data = read_toml(path, "sweep")
-    unknown = set(data) - {"base", "campaign", "grid"}
+    unknown = set(data) - {"base", "campaign", "flow", "grid"}
     if unknown:
         raise ConfigError(f"{path}: unknown section [{min(unknown)}]; allowed: [base], "
-                          "[campaign], [grid]")
+                          "[campaign] or [flow], [grid]")
+    if "campaign" in data and "flow" in data:
+        raise ConfigError(f"{path}: give [campaign] (a clogging study) or [flow] (a flow-rate "
+                          "study), not both")
     base = data.get("base", {})
-    fields = set(ClogRules.__dataclass_fields__)
-    given = data.get("campaign", {})
+    section = "flow" if "flow" in data else "campaign"
+    cls = FlowRules if section == "flow" else ClogRules
+    fields = set(cls.__dataclass_fields__)
+    given = data.get(section, {})
     bad = set(given) - fields
     if bad:
-        raise ConfigError(f"{path} [campaign.{min(bad)}]: unknown key; allowed: "
+        raise ConfigError(f"{path} [{section}.{min(bad)}]: unknown key; allowed: "
                           + ", ".join(sorted(fields)))
-    given = {**given, **{k: v for k, v in (overrides or {}).items() if v is not None}}
-    rules = ClogRules(**given).check(source=f"{path}: campaign")
+    extra = {k: v for k, v in (overrides or {}).items() if v is not None}
+    if set(extra) - fields:
+        raise ConfigError(f"--{min(set(extra) - fields).replace('_', '-')}: applies to "
+                          f"clogging campaigns, not to the [{section}] study of {path}")
+    rules = cls(**{**given, **extra}).check(source=f"{path}: {section}")
     grid = data.get("grid", {})
     if not grid:
         raise ConfigError(f"{path} [grid]: give at least one \"section.key\" = [values]")
@@ -117,14 +126,18 @@ def run_name(label, scene, rules):
     return "-".join(parts + [digest]).replace("/", "_")
 
 
-def _task(scene, rules_dict, run_dir):
-    """One run, on a worker: a campaign into ``run_dir``; result.json marks it finished."""
+def _task(scene, kind, rules_dict, run_dir):
+    """One run, on a worker: a campaign or a flow run into ``run_dir``; result.json marks it
+    finished."""
     import numba
 
     numba.set_num_threads(1)  # one core per worker: the workers share the machine
     run_dir = Path(run_dir)
     try:
-        summary = run_campaign(scene, run_dir, ClogRules(**rules_dict), resume=True)
+        if kind == "flow":
+            summary = run_flow(scene, run_dir, FlowRules(**rules_dict))
+        else:
+            summary = run_campaign(scene, run_dir, ClogRules(**rules_dict), resume=True)
     except Exception as exc:  # noqa: BLE001 — any failure of one run is recorded; the rest go on
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "error.txt").write_text(f"{type(exc).__name__}: {exc}\n\n"
@@ -143,7 +156,10 @@ def run_sweep(sweep_path, out_dir, *, workers=2, scheduler=None, progress=True,
                               scheduler=scheduler, progress=progress)
     from ..viz.clogging_plots import save_clogging_plots
 
-    save_clogging_plots(aggregate, out_dir)
+    if isinstance(rules, FlowRules):
+        beverloo_report(aggregate, out_dir, diameter=float(points[0][1]["grains"]["diameter"]))
+    else:
+        save_clogging_plots(aggregate, out_dir)
     return aggregate
 
 
@@ -162,8 +178,9 @@ def run_points(points, keys, rules, out_dir, *, workers=2, scheduler=None, progr
             if not finished(out / "runs" / name, rules)]
     if todo:
         _submit(todo, rules, out, workers, scheduler, progress)
-    rows = _run_rows(runs, out)
-    return rows, _aggregate(rows, keys, out)
+    flow = isinstance(rules, FlowRules)
+    rows = _run_rows(runs, out, flow)
+    return rows, _aggregate(rows, keys, out, flow)
 
 
 def finished(run_dir, rules):
@@ -171,12 +188,17 @@ def finished(run_dir, rules):
     result = Path(run_dir) / "result.json"
     if not result.is_file():
         return False
+    if isinstance(rules, FlowRules):
+        return True
     s = json.loads(result.read_text())
     return s["clogs"] >= rules.clogs or s["discharge_time"] >= rules.max_time
 
 
 def _clogs_so_far(folders, cap):
-    """Clogs recorded so far in each run folder (from campaign.json), each capped at ``cap``."""
+    """Clogs recorded so far in each run folder (from campaign.json), each capped at ``cap``;
+    ``cap`` None: finished runs (flow studies)."""
+    if cap is None:
+        return sum((folder / "result.json").is_file() for folder in folders)
     total = 0
     for folder in folders:
         try:
@@ -201,14 +223,18 @@ def _submit(todo, rules, out, workers, scheduler, progress):
             raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc}); start one "
                               "with `dask scheduler` or check the address") from None
     bar = None
+    flow = isinstance(rules, FlowRules)
+    cap = None if flow else rules.clogs
     folders = [out / "runs" / name for _, _, name in todo]
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(todo) * rules.clogs, desc=f"sweep ({len(todo)} runs)", unit="clog",
-                   initial=_clogs_so_far(folders, rules.clogs), dynamic_ncols=True)
+        bar = tqdm(total=len(todo) * (cap or 1), desc=f"sweep ({len(todo)} runs)",
+                   unit="run" if flow else "clog", initial=_clogs_so_far(folders, cap),
+                   dynamic_ncols=True)
     try:
-        futures = [client.submit(_task, scene, rules.__dict__, str(folder),
+        futures = [client.submit(_task, scene, "flow" if flow else "campaign",
+                                 rules.__dict__, str(folder),
                                  key=f"spheropoly-{folder.name}", pure=False)
                    for (_, scene, _), folder in zip(todo, folders)]
         pending, failed, done = set(futures), 0, 0
@@ -222,7 +248,7 @@ def _submit(todo, rules, out, workers, scheduler, progress):
                 failed += future.result()["status"] == "failed"
                 done += 1
             if bar:
-                bar.n = _clogs_so_far(folders, rules.clogs)
+                bar.n = _clogs_so_far(folders, cap)
                 bar.set_postfix(runs_done=done, failed=failed)
                 bar.refresh()
     finally:
@@ -233,7 +259,7 @@ def _submit(todo, rules, out, workers, scheduler, progress):
             cluster.close()
 
 
-def _run_rows(runs, out):
+def _run_rows(runs, out, flow=False):
     rows = []
     for label, scene, name in runs:
         folder = out / "runs" / name
@@ -241,7 +267,9 @@ def _run_rows(runs, out):
         row.setdefault("shape", _plain(scene["grains"]["shape"][0]["name"]))
         row.setdefault("outlet", scene["silo"]["outlet"])
         result = folder / "result.json"
-        if result.is_file():
+        if result.is_file() and flow:
+            row.update(status="done", error="", **flow_row(json.loads(result.read_text())))
+        elif result.is_file():
             s = json.loads(result.read_text())
             records = list(csv.DictReader(io.StringIO((folder / "avalanches.csv").read_text())))
             sizes = [int(r["avalanche"]) for r in records]
@@ -274,7 +302,7 @@ def _plain(value):
     return Path(value).stem if isinstance(value, str) else value
 
 
-def _aggregate(rows, grid_keys, out):
+def _aggregate(rows, grid_keys, out, flow=False):
     keys = [k.partition(".")[2] for k in grid_keys if k != "run.seed"] or ["outlet"]
     if "shape" not in keys:
         keys.insert(0, "shape")
@@ -286,6 +314,10 @@ def _aggregate(rows, grid_keys, out):
             groups.setdefault(tuple(row[k] for k in keys), []).append(row)
     agg = []
     for point, members in sorted(groups.items(), key=lambda kv: [_order(x) for x in kv[0]]):
+        if flow:
+            agg.append({**dict(zip(keys, point)), "runs": len(members),
+                        **aggregate_flow(members)})
+            continue
         sizes = np.concatenate([m["sizes"] for m in members]).astype(float)
         durations = np.concatenate([m["durations"] for m in members]).astype(float)
         mean, err, n = mean_avalanche(sizes)

@@ -1,0 +1,121 @@
+"""Steady flow rate of a silo at constant head, and the Beverloo law.
+
+Steady flow rate (``steady_flow``): from the exit times t_1 ≤ … ≤ t_n of a silo whose grains are
+reinjected (constant head),
+
+* the start-up transient is detected and cut with MSER-5 (White, Simulation 69 (1997) 323;
+  Hoad, Robinson & Davies, JORS 61 (2010) 1389): the intervals between exits are averaged in
+  batches of 5, and the truncation point d is the one that minimises the squared standard
+  error of the mean of what remains, Σ_{i>d}(x_i − x̄_d)²/(n − d)², searched over the first half;
+* Q = (m − 1)/(t_last − t_first) over the m exits kept [grains/time], its error from batch
+  means: the kept exits in ``blocks`` consecutive equal batches, each with its own rate, and the
+  standard error of their mean (it includes correlated bursts that a Poisson error would miss).
+
+Beverloo law in 2D (``fit_beverloo``): Q = C (D − k d)^{3/2}, or with a free exponent
+Q = C (D − k d)^n, fitted by weighted least squares (scipy.optimize.curve_fit with the errors of
+Q, absolute_sigma), reporting the parameters, their standard errors, χ², degrees of freedom
+and the p-value of χ² (Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15 (1961) 260;
+2D: Janda, Zuriguel & Maza, PRL 108 (2012) 248001).
+
+Times in the run's unit [time], outlets D and diameters d [length].
+"""
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import optimize, stats
+
+__all__ = ["SteadyFlow", "steady_flow", "mser_truncation", "fit_beverloo"]
+
+
+@dataclass(frozen=True)
+class SteadyFlow:
+    rate: float  # [grains/time]
+    error: float  # standard error [grains/time]
+    exits: int  # exits in the steady window
+    window: tuple  # (t_first, t_last) of the window [time]
+    cut: float  # the transient cut: exits before this time are left out [time]
+
+    def as_dict(self):
+        return asdict(self)
+
+
+def mser_truncation(x, batch=5, max_fraction=0.5):
+    """Index (into ``x``) where the MSER-``batch`` rule cuts the start-up transient."""
+    x = np.asarray(x, dtype=float)
+    nb = len(x) // batch
+    if nb < 4:
+        return 0
+    y = x[:nb * batch].reshape(nb, batch).mean(axis=1)
+    best, cut = math.inf, 0
+    for d in range(int(max_fraction * nb) + 1):
+        rest = y[d:]
+        m = len(rest)
+        value = float(((rest - rest.mean()) ** 2).sum()) / m ** 2
+        if value < best:
+            best, cut = value, d
+    return cut * batch
+
+
+def steady_flow(times, blocks=10, until=None):
+    """Steady flow rate with the transient cut by MSER-5 (module docstring); NaN if fewer
+    than ``4 blocks`` exits remain. ``until``: only exits before this time (a clog)."""
+    t = np.sort(np.asarray(times, dtype=float))
+    if until is not None:
+        t = t[t <= until]
+    nan = SteadyFlow(float("nan"), float("nan"), len(t), (float("nan"),) * 2, float("nan"))
+    if len(t) < 4 * blocks:
+        return nan
+    gaps = np.diff(t)
+    start = mser_truncation(gaps)
+    kept = t[start:]
+    if len(kept) < 4 * blocks or kept[-1] <= kept[0]:
+        return nan
+    rate = (len(kept) - 1) / (kept[-1] - kept[0])
+    edges = np.linspace(0, len(kept) - 1, blocks + 1).round().astype(int)
+    rates = np.array([(b - a) / (kept[b] - kept[a]) for a, b in zip(edges[:-1], edges[1:])
+                      if kept[b] > kept[a]])
+    error = float(rates.std(ddof=1) / math.sqrt(len(rates)))
+    return SteadyFlow(float(rate), error, len(kept), (float(kept[0]), float(kept[-1])),
+                      float(kept[0]))
+
+
+def fit_beverloo(outlets, rates, errors, diameter=1.0, free_exponent=False):
+    """Fit Q(D) = C (D − k d)^n with n = 3/2, or free; returns a dict of the parameters
+    (C [grains/time/length^n], k [-], n [-]), their standard errors, χ², dof, p-value and
+    the outlets used."""
+    D = np.asarray(outlets, dtype=float)
+    Q = np.asarray(rates, dtype=float)
+    E = np.asarray(errors, dtype=float)
+    good = np.isfinite(Q) & np.isfinite(E) & (E > 0) & (Q > 0)
+    D, Q, E = D[good], Q[good], E[good]
+    n_par = 3 if free_exponent else 2
+    if len(D) < n_par + 1:
+        raise ValueError(f"need at least {n_par + 1} outlets with a flow rate and an error, "
+                         f"got {len(D)}")
+
+    def model(x, c, k, n=1.5):
+        return c * np.clip(x - k * diameter, 1e-12, None) ** n
+
+    # a start from the straight line Q^{2/3} = C^{2/3} (D − k d)
+    slope, intercept = np.polyfit(D, Q ** (2 / 3), 1)
+    p0 = [slope ** 1.5, -intercept / slope / diameter] + ([1.5] if free_exponent else [])
+    upper_k = D.min() / diameter - 1e-6
+    bounds = ([0, -np.inf] + ([0.1] if free_exponent else []),
+              [np.inf, upper_k] + ([5.0] if free_exponent else []))
+    p0[1] = min(p0[1], upper_k - 1e-3)
+    params, cov = optimize.curve_fit(model, D, Q, p0=p0, sigma=E, absolute_sigma=True,
+                                     bounds=bounds, maxfev=20000)
+    err = np.sqrt(np.diag(cov))
+    chi2 = float((((Q - model(D, *params)) / E) ** 2).sum())
+    dof = len(D) - n_par
+    out = {"model": "Q = C (D - k d)^n", "free_exponent": bool(free_exponent),
+           "C": float(params[0]), "C_error": float(err[0]),
+           "k": float(params[1]), "k_error": float(err[1]),
+           "n": float(params[2]) if free_exponent else 1.5,
+           "n_error": float(err[2]) if free_exponent else 0.0,
+           "chi2": chi2, "dof": dof,
+           "p_value": float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan"),
+           "outlets": D.tolist(), "diameter": float(diameter)}
+    return out
