@@ -106,6 +106,29 @@ def test_narrow_outlet_clogs_disks_permanently(tmp_path):
     s = r["summary"]
     assert s["permanent_clog"] and s["ended_by"].startswith("permanent clog")
     assert s["exits"] < 20
+    # the last gap is the permanent clog, counted once (not also as a temporary one)
+    last = max(c["start"] for c in s["clogs"])
+    at_end = [c for c in s["clogs"] if c["start"] == last]
+    assert len(at_end) == 1 and at_end[0]["permanent"]
+    assert s["temporary_clogs"] == sum(1 for c in s["clogs"] if not c["permanent"])
+
+
+def test_the_main_job_replaces_only_its_own_report(tmp_path):
+    from spheropoly.studies.silo_comparison import MARKER, prepare_folder
+
+    report = tmp_path / "report"
+    (report / "runs" / "old").mkdir(parents=True)
+    (report / MARKER).write_text("{}")
+    (report / "table.md").write_text("old")
+    settings = {"scene": {}, "shapes": ["disk"], "outlets": [3.0]}
+    out = prepare_folder(report, resume=False, overwrite=True, settings=dict(settings))
+    assert sorted(p.name for p in out.iterdir()) == [MARKER]  # the old report is gone
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("keep")
+    with pytest.raises(ConfigError, match="not a silo report"):
+        prepare_folder(mine, resume=False, overwrite=True, settings=dict(settings))
+    assert (mine / "thesis.tex").read_text() == "keep"
 
 
 def test_reinjection_keeps_the_number_of_grains(tmp_path):

@@ -156,6 +156,7 @@ grains = { count = 120, dispersion = 0.1 }
 model = { kn = 1e5, restitution = 0.3, mu = 0.5 }
 [flow]
 duration = 5.0
+restart = "none"      # full run directories (trajectory, wall loads)
 [grid]
 "silo.outlet" = [5.0, 6.0, 7.0, 9.0]
 "grains.shape" = ["disk"]
@@ -192,3 +193,24 @@ def test_a_flow_study_gives_q_of_d_and_the_beverloo_fits(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(tmp_path / "x"), "--clogs", "3",
                  "--quiet"]) == 2
     assert "--clogs: applies to clogging campaigns" in capsys.readouterr().err
+
+
+def test_a_flow_study_with_local_restarts_measures_grains_that_clog(tmp_path):
+    """Disks at a narrow outlet clog every few time units; with local restarts the flow run
+    goes on and gives the rate of its flowing periods, pooled."""
+    import json
+
+    path = tmp_path / "flow.toml"
+    path.write_text(FLOW_SWEEP.replace('restart = "none"', 'restart = "local"')
+                    .replace("[5.0, 6.0, 7.0, 9.0]", "[2.5]")
+                    .replace("duration = 5.0", "duration = 25.0")
+                    .replace('["disk"]', '["disk"]\n"run.seed" = [1]'))
+    out = tmp_path / "study"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet", "--workers", "1"]) == 0
+    rows = list(csv.DictReader(open(out / "runs.csv")))
+    assert len(rows) == 1 and int(rows[0]["permanent_clogs"]) >= 1
+    q = float(rows[0]["flow_rate"])
+    assert q > 0 and float(rows[0]["flow_rate_error"]) > 0
+    run = out / "runs" / rows[0]["run"]
+    summary = json.loads((run / "result.json").read_text())
+    assert summary["flow_rate"].get("periods", 1) >= 1

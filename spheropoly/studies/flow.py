@@ -2,10 +2,13 @@
 fit of Q(D) per shape.
 
 A sweep file with a ``[flow]`` section (instead of ``[campaign]``) runs, for each point of its
-grid, a silo with reinjection for ``duration`` time units (spheropoly.silo_job.run_silo, a full
-run directory with trajectory and wall loads); the steady flow rate comes from
+grid, a silo with reinjection for ``duration`` time units. With ``restart = "local"`` (the
+default) a permanent clog is followed by a local restart, as in a campaign, and the rate is
+that of the flowing periods (grains that clog easily — cows below ~10 d — still give a
+rate); with ``restart = "none"`` the run ends at a permanent clog and is a full run directory
+(spheropoly.silo_job.run_silo: trajectory, wall loads). The steady flow rate comes from
 spheropoly.analysis.flow.steady_flow (the start-up transient cut by MSER-5, batch-means
-error). Seeds of a state point are pooled by their inverse-variance weighted mean. Per shape,
+error), pooled over the flowing periods when there are several. Seeds of a state point are pooled by their inverse-variance weighted mean. Per shape,
 the Beverloo law Q = C (D − k d)^{3/2} and its free-exponent form are fitted over the outlets
 (three or more), and ``DIR/beverloo.json``, ``beverloo.csv`` and ``beverloo.png`` (Q^{2/3}
 against D — a straight line where Beverloo holds — with both fits over the outlets they used)
@@ -24,7 +27,7 @@ import numpy as np
 from ..analysis.flow import fit_beverloo
 from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
-from ..silo_job import run_silo
+from ..silo_job import build_silo, run_silo
 
 __all__ = ["FlowRules", "run_flow", "flow_row", "aggregate_flow", "beverloo_report"]
 
@@ -35,8 +38,14 @@ class FlowRules:
 
     duration: float = 20.0  # discharge time with reinjection [time]
     save_every: int = 20000  # steps between frames (nothing else depends on it)
+    # after a permanent clog: "local" lifts the arch and the flow goes on (the rate is that
+    # of the flowing periods); "none" ends the run there (a full run directory with
+    # trajectory and wall loads)
+    restart: str = "local"
 
     def check(self, source="flow"):
+        if self.restart not in ("local", "none"):
+            raise ConfigError(f"{source} [restart]: {self.restart!r}; use 'local' or 'none'")
         if not (isinstance(self.duration, (int, float)) and not isinstance(self.duration, bool)
                 and math.isfinite(self.duration) and self.duration > 0):
             raise ConfigError(f"{source} [duration]: must be a finite number > 0, got "
@@ -50,16 +59,50 @@ class FlowRules:
 
 def run_flow(scene, run_dir, rules):
     """One steady-discharge run of ``scene`` into ``run_dir``; returns its summary."""
+    if rules.restart == "local":
+        return _flow_with_restarts(scene, run_dir, rules)
     scene = {**scene, "run": {**scene["run"], "reinject": True, "duration": rules.duration,
                               "save_every": rules.save_every}}
     result = run_silo(scene, run_dir, progress=False, overwrite=True)
     return result["summary"]
 
 
+def _flow_with_restarts(scene, run_dir, rules):
+    """A campaign that runs for ``duration`` whatever the clogs; the rate of its flowing
+    periods: the first cut by MSER-5; one period — its batch-means error; several — the rate
+    pooled over them, Σ(n − 1)/ΣT, with the ratio-estimator error."""
+    from ..analysis.clogging import pooled_flow_rate
+    from ..analysis.flow import steady_flow
+    from .campaign import ClogRules, run_campaign
+
+    summary = run_campaign(scene, run_dir, ClogRules(clogs=10 ** 9, max_time=rules.duration,
+                                                     restart="local"), overwrite=True)
+    lines = (Path(run_dir) / "exits.csv").read_text().splitlines()[1:]
+    ex = np.loadtxt(lines, delimiter=",", ndmin=2) if lines else np.zeros((0, 3))
+    periods = [ex[ex[:, 2] == a, 0] for a in np.unique(ex[:, 2])] if len(ex) else []
+    first = steady_flow(periods[0]) if periods else steady_flow([])
+    if periods and np.isfinite(first.cut):  # the start-up transient of the first period
+        periods[0] = periods[0][periods[0] >= first.cut]
+    if len(periods) <= 1:
+        q = {"rate": first.rate, "error": first.error, "cut": first.cut}
+    else:
+        rate, err, used = pooled_flow_rate([len(t) for t in periods],
+                                           [t[-1] - t[0] if len(t) else 0.0 for t in periods])
+        q = {"rate": rate, "error": err, "cut": first.cut, "periods": used}
+    silo = build_silo(summary["scene"])  # the same grains (nothing is simulated)
+    mass = float(np.mean([sh.area for sh in silo.shapes])) * silo.grains.density
+    return {"flow_rate": q, "exits": len(ex), "clogs": summary["clogs"],
+            "mass_flow_rate": q["rate"] * mass,
+            "ended_by": f"duration, {summary['clogs']} permanent clog(s) lifted",
+            "timings": {"total_wall_seconds": summary["timings"]["wall_seconds"]}}
+
+
 def flow_row(summary):
     """The runs.csv fields of a finished flow run."""
     q = summary["flow_rate"]
     return {"flow_rate": q["rate"], "flow_rate_error": q["error"], "exits": summary["exits"],
+            "permanent_clogs": summary.get("clogs", 0)
+            if isinstance(summary.get("clogs", 0), int) else len(summary["clogs"]),
             "transient_cut": q.get("cut", float("nan")),
             "mass_flow_rate": summary["mass_flow_rate"], "ended_by": summary["ended_by"],
             "wall_seconds": summary["timings"]["total_wall_seconds"]}
@@ -142,7 +185,7 @@ def _plot(aggregate, fits, shapes, path):
     ax.set_ylabel("Q^(2/3)  [(grains/time)^(2/3)]")
     ax.set_title("Beverloo: Q^(2/3) is linear in D where Q = C (D − k d)^(3/2)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     tmp = str(path) + ".tmp.png"
     fig.savefig(tmp, dpi=130)

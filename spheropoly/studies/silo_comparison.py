@@ -188,7 +188,8 @@ def _clog_snapshot(folder, scene):
 
 
 def _exits(folder):
-    exits = np.loadtxt(folder / "exits.csv", delimiter=",", skiprows=1, ndmin=2)
+    lines = (folder / "exits.csv").read_text().splitlines()[1:]  # no exit at all: no rows
+    exits = np.loadtxt(lines, delimiter=",", ndmin=2) if lines else np.zeros((0, 3))
     # clog_start (the last exit before the clog) and detected (when it was found permanent)
     clogs = np.loadtxt(folder / "avalanches.csv", delimiter=",", skiprows=1, ndmin=2,
                        usecols=(4, 5)).reshape(-1, 2)
