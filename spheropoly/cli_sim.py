@@ -134,7 +134,10 @@ def _cmd_sweep(args):
         fits = json.loads((Path(args.out) / "beverloo.json").read_text())
         for shape, fit in fits.items():
             for name, f in fit.items():
-                if "C" in f:
+                if f.get("at_bound"):
+                    print(f"{shape} ({name} exponent): not determined by these outlets (the "
+                          "fit runs to the edge of 0.1–5); add outlets or seeds")
+                elif "C" in f:
                     print(f"{shape} ({name} exponent): C = {f['C']:.3g} ± {f['C_error']:.2g}, "
                           f"k = {f['k']:.2f} ± {f['k_error']:.2f}, n = {f['n']:.3f} ± "
                           f"{f['n_error']:.3f}, chi2/dof = {f['chi2']:.1f}/{f['dof']}")

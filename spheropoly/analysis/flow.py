@@ -14,7 +14,8 @@ reinjected (constant head),
 Beverloo law in 2D (``fit_beverloo``): Q = C (D − k d)^{3/2}, or with a free exponent
 Q = C (D − k d)^n, fitted by weighted least squares (scipy.optimize.curve_fit with the errors of
 Q, absolute_sigma), reporting the parameters, their standard errors, χ², degrees of freedom
-and the p-value of χ² (Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15 (1961) 260;
+and the p-value of χ²; a free exponent that runs to the edge of its range (0.1–5) is flagged
+``at_bound`` (not determined by the outlets given) (Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15 (1961) 260;
 2D: Janda, Zuriguel & Maza, PRL 108 (2012) 248001).
 
 Times in the run's unit [time], outlets D and diameters d [length].
@@ -118,4 +119,7 @@ def fit_beverloo(outlets, rates, errors, diameter=1.0, free_exponent=False):
            "chi2": chi2, "dof": dof,
            "p_value": float(stats.chi2.sf(chi2, dof)) if dof > 0 else float("nan"),
            "outlets": D.tolist(), "diameter": float(diameter)}
+    # a free exponent at the edge of its range (0.1–5) is not determined by the data (C, k and
+    # n trade off over a narrow range of outlets): say so instead of reporting a number
+    out["at_bound"] = bool(free_exponent and min(abs(out["n"] - 5.0), abs(out["n"] - 0.1)) < 1e-3)
     return out

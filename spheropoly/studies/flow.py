@@ -173,7 +173,10 @@ def _plot(aggregate, fits, shapes, path):
                     fmt="o", color=colour, capsize=3, label=shape)
         for name, style in (("fixed", "-"), ("free", "--")):
             fit = fits[shape].get(name, {})
-            if "C" not in fit:
+            if "C" not in fit or fit.get("at_bound"):
+                if fit.get("at_bound"):
+                    ax.plot([], [], style, color=colour,
+                            label=f"{shape}: free exponent not determined by these outlets")
                 continue
             x = np.linspace(min(fit["outlets"]), max(fit["outlets"]), 100)
             model = fit["C"] * np.clip(x - fit["k"] * fit["diameter"], 0, None) ** fit["n"]
