@@ -155,6 +155,23 @@ def _cmd_sweep(args):
     return 0
 
 
+def _cmd_janssen(args):
+    from .studies.janssen import run_janssen
+
+    r = run_janssen(args.file, args.out, progress=not args.quiet, overwrite=args.overwrite)
+    a, st = r["apparent_mass_fit"], r["stress_fit"]
+    print(f"apparent mass: M_inf = {a['M_inf']:.4g} ± {a['M_inf_error']:.2g}, lambda = "
+          f"{a['lambda']:.3g} ± {a['lambda_error']:.2g}")
+    print(f"stress profile: sigma_inf = {st['sigma_inf']:.4g} ± {st['sigma_inf_error']:.2g}, "
+          f"lambda = {st['lambda']:.3g} ± {st['lambda_error']:.2g}")
+    print(f"K = {r['K']:.3f} ± {r['K_error']:.3f}; wall friction nominal {r['wall_friction']:g}, "
+          f"mobilised {r['mobilised_friction']:.3f}; W/(2 mu K) = "
+          f"{r['lambda_janssen_nominal']:.3g} (nominal), {r['lambda_janssen_mobilised']:.3g} "
+          "(mobilised)")
+    print(f"wrote {args.out}/janssen.json, janssen.csv, stress_profile.csv, janssen.png")
+    return 0
+
+
 def _trajectory_of(run_dir):
     from .io.trajectory import Trajectory
 
@@ -245,6 +262,14 @@ def add_commands(sub):
                             "duration)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
+
+    janssen = sub.add_parser("janssen", help="a Janssen study: columns filled to several "
+                                             "heights, apparent mass, stress profile, K")
+    janssen.add_argument("file", help="Janssen file (examples/janssen_column.toml)")
+    janssen.add_argument("--out", required=True, help="folder to write")
+    janssen.add_argument("--overwrite", action="store_true", help="reuse a non-empty --out")
+    janssen.add_argument("--quiet", action="store_true", help="no progress bar")
+    janssen.set_defaults(func=_cmd_janssen)
 
     from .viz.movie import COLOR_BY
 

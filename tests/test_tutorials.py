@@ -30,6 +30,7 @@ SMOKE = {
     "spheropoly sweep examples/jamming_sweep.toml --out jamming":
         f"spheropoly sweep smoke_sweep.toml --out jamming {SMOKE_SWEEP} --quiet",
     "spheropoly sweep examples/jamming_sweep.toml --out jamming --workers 4": None,  # ditto
+    "spheropoly janssen examples/janssen_column.toml --out janssen": None,  # test_janssen.py
     "spheropoly sweep examples/beverloo_sweep.toml --out beverloo":
         "spheropoly sweep smoke_flow.toml --out beverloo --quiet",
     "spheropoly sweep study.toml --out /shared/study --scheduler tcp://head:8786": None,
