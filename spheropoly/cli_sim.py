@@ -140,7 +140,8 @@ def _cmd_sweep(args):
                 elif "C" in f:
                     print(f"{shape} ({name} exponent): C = {f['C']:.3g} ± {f['C_error']:.2g}, "
                           f"k = {f['k']:.2f} ± {f['k_error']:.2f}, n = {f['n']:.3f} ± "
-                          f"{f['n_error']:.3f}, chi2/dof = {f['chi2']:.1f}/{f['dof']}")
+                          f"{f['n_error']:.3f}, chi2/dof = {f['chi2']:.1f}/{f['dof']}"
+                          + (" (k pressed to its bound 0)" if f.get("k_at_bound") else ""))
         print(f"wrote {args.out}/runs.csv, aggregate.csv, beverloo.json, beverloo.csv, "
               "beverloo.png")
         return 0

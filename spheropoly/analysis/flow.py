@@ -15,7 +15,8 @@ Beverloo law in 2D (``fit_beverloo``): Q = C (D − k d)^{3/2}, or with a free e
 Q = C (D − k d)^n, fitted by weighted least squares (scipy.optimize.curve_fit with the errors of
 Q, absolute_sigma), reporting the parameters, their standard errors, χ², degrees of freedom
 and the p-value of χ²; a free exponent that runs to the edge of its range (0.1–5) is flagged
-``at_bound`` (not determined by the outlets given) (Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15 (1961) 260;
+``at_bound`` (not determined by the outlets given); k is kept ≥ 0 (the empty annulus) and
+``k_at_bound`` says when the fit pressed against it (Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15 (1961) 260;
 2D: Janda, Zuriguel & Maza, PRL 108 (2012) 248001).
 
 Times in the run's unit [time], outlets D and diameters d [length].
@@ -103,9 +104,11 @@ def fit_beverloo(outlets, rates, errors, diameter=1.0, free_exponent=False):
     slope, intercept = np.polyfit(D, Q ** (2 / 3), 1)
     p0 = [slope ** 1.5, -intercept / slope / diameter] + ([1.5] if free_exponent else [])
     upper_k = D.min() / diameter - 1e-6
-    bounds = ([0, -np.inf] + ([0.1] if free_exponent else []),
+    # k ≥ 0: Beverloo's k d is the width of the empty annulus at the outlet's edges; without
+    # the bound a free exponent trades off against a negative k over a narrow range of D
+    bounds = ([0, 0.0] + ([0.1] if free_exponent else []),
               [np.inf, upper_k] + ([5.0] if free_exponent else []))
-    p0[1] = min(p0[1], upper_k - 1e-3)
+    p0[1] = min(max(p0[1], 1e-3), upper_k - 1e-3)
     params, cov = optimize.curve_fit(model, D, Q, p0=p0, sigma=E, absolute_sigma=True,
                                      bounds=bounds, maxfev=20000)
     err = np.sqrt(np.diag(cov))
@@ -122,4 +125,5 @@ def fit_beverloo(outlets, rates, errors, diameter=1.0, free_exponent=False):
     # a free exponent at the edge of its range (0.1–5) is not determined by the data (C, k and
     # n trade off over a narrow range of outlets): say so instead of reporting a number
     out["at_bound"] = bool(free_exponent and min(abs(out["n"] - 5.0), abs(out["n"] - 0.1)) < 1e-3)
+    out["k_at_bound"] = bool(out["k"] < 1e-6)  # k = 0: the fit wanted a negative k
     return out

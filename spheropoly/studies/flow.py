@@ -188,7 +188,7 @@ def _plot(aggregate, fits, shapes, path):
     ax.set_ylabel("Q^(2/3)  [(grains/time)^(2/3)]")
     ax.set_title("Beverloo: Q^(2/3) is linear in D where Q = C (D − k d)^(3/2)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     tmp = str(path) + ".tmp.png"
     fig.savefig(tmp, dpi=130)
