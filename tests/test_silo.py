@@ -224,9 +224,13 @@ def test_example_scene_files_are_valid():
     assert examples, "examples/ should hold scene files"
     from spheropoly.studies.sweep import load_sweep
 
+    from spheropoly.studies.janssen import load_janssen
+
     for path in examples:
         if path.stem.endswith("_sweep"):  # sweep files: a [base] scene and a [grid]
             load_sweep(path)
+        elif "[janssen]" in path.read_text():  # a Janssen study: [base] and [janssen]
+            load_janssen(path)
         else:
             resolve_scene(copy.deepcopy(load_scene(path)))
 
