@@ -111,7 +111,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
     every ``clogs.check_every`` [time]; frames are saved every ``run.save_every`` steps and
     ``checkpoint.pkl`` every ``run.checkpoint_every`` steps and at the end — neither changes
     the physics or the bookkeeping. ``resume=True`` continues the run in ``out_dir`` from its
-    checkpoint (``scene`` is then read from ``out_dir/config.toml``); with the same numba
+    checkpoint (``scene`` is ignored: the checkpoint holds the scene it ran); with the same numba
     thread count the continued run is bitwise the uninterrupted one.
     """
     if resume:
