@@ -16,8 +16,8 @@ Q = C (D − k d)^n, fitted by weighted least squares (scipy.optimize.curve_fit 
 Q, absolute_sigma), reporting the parameters, their standard errors, χ², degrees of freedom
 and the p-value of χ²; a free exponent that runs to the edge of its range (0.1–5) is flagged
 ``at_bound`` (not determined by the outlets given); k is kept ≥ 0 (the empty annulus) and
-``k_at_bound`` says when the fit pressed against it (Beverloo, Leniger & van de Velde, Chem. Eng. Sci. 15 (1961) 260;
-2D: Janda, Zuriguel & Maza, PRL 108 (2012) 248001).
+``k_at_bound`` says when the fit pressed against it (Beverloo, Leniger & van de Velde,
+Chem. Eng. Sci. 15 (1961) 260; 2D: Janda, Zuriguel & Maza, PRL 108 (2012) 248001).
 
 Times in the run's unit [time], outlets D and diameters d [length].
 """

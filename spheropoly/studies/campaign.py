@@ -298,7 +298,8 @@ def _load_checkpoint(path, scene, rules):
                           "the scene it was made for (campaign.json [scene]) or use a new folder")
     if blob["rules"] != _fixed_rules(rules):
         changed = sorted(k for k in blob["rules"] if blob["rules"][k] != _fixed_rules(rules)[k])
-        raise ConfigError(f"{path}: the checkpoint was made with other clog rules ({', '.join(changed)}); "
+        raise ConfigError(f"{path}: the checkpoint was made with other clog rules "
+                          f"({', '.join(changed)}); "
                           "only clogs and max_time may change when a campaign is continued")
     state = blob["state"]
     return blob["silo"], state

@@ -8,7 +8,8 @@ that of the flowing periods (grains that clog easily — cows below ~10 d — st
 rate); with ``restart = "none"`` the run ends at a permanent clog and is a full run directory
 (spheropoly.silo_job.run_silo: trajectory, wall loads). The steady flow rate comes from
 spheropoly.analysis.flow.steady_flow (the start-up transient cut by MSER-5, batch-means
-error), pooled over the flowing periods when there are several. Seeds of a state point are pooled by their inverse-variance weighted mean. Per shape,
+error), pooled over the flowing periods when there are several. Seeds of a state point are
+pooled by their inverse-variance weighted mean. Per shape,
 the Beverloo law Q = C (D − k d)^{3/2} and its free-exponent form are fitted over the outlets
 (three or more), and ``DIR/beverloo.json``, ``beverloo.csv`` and ``beverloo.png`` (Q^{2/3}
 against D — a straight line where Beverloo holds — with both fits over the outlets they used)
