@@ -317,7 +317,7 @@ def _wall_summary(silo, state):
     walls: (−t_y, t_x) for t the unit vector a → b) and tangential (along t) force [force],
     torque about the midpoint [force·length]."""
     sim = silo.sim
-    names = ["left", "right", "bottom left", "bottom right", "gate"]
+    names = silo.geometry.WALL_NAMES
     out = []
     n = max(state.wall_samples_total, 1)
     for k in range(len(sim.wall_r)):

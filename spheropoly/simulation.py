@@ -670,12 +670,13 @@ class Simulation:
                 "wall": self.pair_kind[:n][on] == KIND_WALL,
                 "force": self.pair_out[:n][on, :2].copy()}
 
-    def wall_loads(self):
+    def wall_loads(self, contacts=None):
         """What the grains exert on each wall now: force [W, 2] in the box frame [force] and
         torque about the wall's midpoint [W] [force·length]. The lever of a contact is the
         point of the wall segment nearest the grain's centre (exact for disks; for other
-        shapes the torque is that of the resultant at that point)."""
-        c = self.contact_forces()
+        shapes the torque is that of the resultant at that point). ``contacts``: the
+        ``contact_forces()`` of this instant, if already at hand."""
+        c = self.contact_forces() if contacts is None else contacts
         w = len(self.wall_r)
         force, torque = np.zeros((w, 2)), np.zeros(w)
         if not c["wall"].any():

@@ -119,6 +119,9 @@ CASES = [
      ["sweep", "{d}/w.toml", "--out", "{d}/o"], "[clogs]: must be a whole number ≥ 1"),
     ("sweep-point-bad", {"w.toml": GOOD_SWEEP.replace("[2.5]", "[2.5, -1.0]")},
      ["sweep", "{d}/w.toml", "--out", "{d}/o"], "silo.outlet = -1.0"),
+    ("sweep-duration-on-campaign", {"w.toml": GOOD_SWEEP},
+     ["sweep", "{d}/w.toml", "--out", "{d}/o", "--duration", "5"],
+     "--duration: applies to [flow] studies"),
     ("sweep-workers", {"w.toml": GOOD_SWEEP}, ["sweep", "{d}/w.toml", "--out", "{d}/o",
                                                "--workers", "0"], "--workers 0"),
     # --- command-line options ----------------------------------------------------------------

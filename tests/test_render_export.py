@@ -140,11 +140,11 @@ def test_lammps_body_data_file(run_dir):
 
 def test_inertia_tensor_turns_with_the_grain():
     pill = sp.shapes.pill(2.0, 0.3)  # long axis along x
-    m, inertia = pill.area, pill.second_moment  # unit density
-    ixx0, iyy0, izz, ixy0 = inertia_tensor(pill, m, inertia, 0.0)
+    inertia = pill.second_moment  # unit density
+    ixx0, iyy0, izz, ixy0 = inertia_tensor(pill, inertia, 0.0)
     assert izz == inertia and ixx0 + iyy0 == pytest.approx(inertia)
     assert ixx0 < iyy0 and abs(ixy0) < 1e-9 * inertia  # thin along y: small ∫y²
-    ixx, iyy, _, ixy = inertia_tensor(pill, m, inertia, math.pi / 2)
+    ixx, iyy, _, ixy = inertia_tensor(pill, inertia, math.pi / 2)
     assert ixx == pytest.approx(iyy0) and iyy == pytest.approx(ixx0)
-    _, _, _, ixy = inertia_tensor(pill, m, inertia, math.pi / 4)
+    _, _, _, ixy = inertia_tensor(pill, inertia, math.pi / 4)
     assert ixy == pytest.approx(-(iyy0 - ixx0) / 2)  # −cos θ sin θ (∫u² − ∫v²)

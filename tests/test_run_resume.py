@@ -12,7 +12,7 @@ import h5py
 import numpy as np
 
 from spheropoly.cli import main
-from spheropoly.io.run_dir import complete_frames
+from spheropoly.io.trajectory import complete_frames
 
 SCENE = """
 silo = {{ width = 12.0, height = 24.0, outlet = 4.0 }}

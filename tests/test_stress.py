@@ -49,7 +49,8 @@ def test_the_stress_field_integrates_to_the_contact_virial(packing):
     for kernel in ("gaussian", "lucy"):
         cg = coarse_grained(frame, masses, walls, grid, width=0.6, kernel=kernel)
         total = cg["contact_stress"].sum(0) * h * h
-        assert np.allclose(total, virial, rtol=2e-3, atol=2e-3 * np.abs(virial).max()), kernel
+        # measured: 9e-9 (Gaussian), 3e-7 (Lucy) of the largest component on this grid
+        assert np.allclose(total, virial, rtol=1e-5, atol=1e-5 * np.abs(virial).max()), kernel
         assert cg["density"].sum() * h * h == pytest.approx(masses.sum(), rel=1e-3)
 
 
@@ -64,4 +65,4 @@ def test_a_horizontal_cut_carries_the_weight_above_it(packing):
         # the coarse-grained mass above the cut: Σ m_i P(y_i + wξ > y0), ξ a unit normal
         above = sum(m * 0.5 * math.erfc((y0 - y) / (w * math.sqrt(2)))
                     for m, y in zip(masses, frame["positions"][:, 1]))
-        assert carried == pytest.approx(9.81 * above, rel=5e-3), y0
+        assert carried == pytest.approx(9.81 * above, rel=1e-3), y0  # measured 6–8e-5

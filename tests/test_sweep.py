@@ -192,7 +192,7 @@ def test_a_flow_study_gives_q_of_d_and_the_beverloo_fits(tmp_path, capsys):
         == stamp[1]
     assert main(["sweep", str(path), "--out", str(tmp_path / "x"), "--clogs", "3",
                  "--quiet"]) == 2
-    assert "--clogs: applies to clogging campaigns" in capsys.readouterr().err
+    assert "--clogs: applies to [campaign] (clogging) studies" in capsys.readouterr().err
 
 
 def test_a_flow_study_with_local_restarts_measures_grains_that_clog(tmp_path):

@@ -73,11 +73,11 @@ def test_a_grain_at_rest_puts_its_weight_on_the_floor():
     sim.run(until=4.0)
     force, torque = sim.wall_loads()
     weight = float(sim.masses[0]) * 9.81
-    assert force[0, 1] == pytest.approx(-weight, rel=1e-6)  # pushed down by the cow's weight
-    assert abs(force[0, 0]) < 1e-6 * weight
+    assert force[0, 1] == pytest.approx(-weight, rel=1e-9)  # pushed down by the cow's weight
+    assert abs(force[0, 0]) < 1e-9 * weight
     # the resultant acts below the centre of mass (at rest: no net torque on the grain), so
     # about the floor's midpoint (0, 0) the torque is x_c · (−W)
-    assert torque[0] == pytest.approx(-weight * sim.positions[0, 0], rel=1e-3)
+    assert torque[0] == pytest.approx(-weight * sim.positions[0, 0], rel=1e-9)
 
 
 def test_a_box_at_rest_puts_its_whole_weight_on_the_bottom():
@@ -97,6 +97,6 @@ def test_a_box_at_rest_puts_its_whole_weight_on_the_bottom():
     sim.run(until=12.0)
     force, _ = sim.wall_loads()
     weight = float(sim.masses.sum()) * 9.81
-    assert force[0, 1] == pytest.approx(-weight, rel=1e-3)
+    assert force[0, 1] == pytest.approx(-weight, rel=2e-4)  # measured 5e-5 (still ringing)
     assert abs(force[1, 1]) < 1e-9 * weight and abs(force[2, 1]) < 1e-9 * weight
     assert force[1, 0] == pytest.approx(-force[2, 0], rel=1e-3)  # side pushes balance

@@ -50,14 +50,13 @@ def mser_truncation(x, batch=5, max_fraction=0.5):
     if nb < 4:
         return 0
     y = x[:nb * batch].reshape(nb, batch).mean(axis=1)
-    best, cut = math.inf, 0
-    for d in range(int(max_fraction * nb) + 1):
-        rest = y[d:]
-        m = len(rest)
-        value = float(((rest - rest.mean()) ** 2).sum()) / m ** 2
-        if value < best:
-            best, cut = value, d
-    return cut * batch
+    # for each cut d: Σ_{i≥d}(y_i − ȳ_d)² = S2_d − S1_d²/m, with suffix sums S1, S2, m = nb − d
+    s1 = np.cumsum(y[::-1])[::-1]
+    s2 = np.cumsum((y * y)[::-1])[::-1]
+    d = np.arange(int(max_fraction * nb) + 1)
+    m = nb - d
+    value = (s2[d] - s1[d] ** 2 / m) / m ** 2
+    return int(np.argmin(value)) * batch  # the first minimum, as the loop it replaced
 
 
 def steady_flow(times, blocks=10, until=None):

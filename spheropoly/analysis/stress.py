@@ -35,6 +35,15 @@ def _phi(d2, width, kernel):
     return np.where(r < 1, 5 / (np.pi * c ** 2) * (1 + 3 * r) * (1 - r) ** 3, 0.0)
 
 
+def _smooth(targets, sources, values, width, kernel, chunk):
+    """Σ_s values_s φ(t − x_s) at every target t, ``chunk`` targets at a time [targets, …]."""
+    out = np.zeros((len(targets),) + values.shape[1:])
+    for lo in range(0, len(targets), chunk):
+        d2 = ((targets[lo:lo + chunk, None, :] - sources[None, :, :]) ** 2).sum(-1)
+        out[lo:lo + chunk] = np.tensordot(_phi(d2, width, kernel), values, axes=1)
+    return out
+
+
 def contact_branches(frame, walls):
     """(start points x_i [k, 2], branch vectors l [k, 2], forces f [k, 2]) of a frame's
     contacts, with the conventions of the module docstring."""
@@ -65,24 +74,20 @@ def coarse_grained(frame, masses, walls, points, width, kernel="gaussian", chunk
     start, branch, f = contact_branches(frame, walls)
     fl = f[:, :, None] * branch[:, None, :]  # f ⊗ l [k, 2, 2]
     # v′ of each grain: its velocity less the mean velocity field at its centre
-    phig = _phi(((x[:, None, :] - x[None, :, :]) ** 2).sum(-1), width, kernel)
-    v_mean = (phig @ (m[:, None] * v)) / np.maximum(phig @ m, 1e-300)[:, None]
+    v_mean = (_smooth(x, x, m[:, None] * v, width, kernel, chunk)
+              / np.maximum(_smooth(x, x, m, width, kernel, chunk), 1e-300)[:, None])
     dv = v - v_mean
-    rho = np.zeros(len(points))
-    mom = np.zeros((len(points), 2))
+    rho = _smooth(points, x, m, width, kernel, chunk)
+    mom = _smooth(points, x, m[:, None] * v, width, kernel, chunk)
+    kinetic = _smooth(points, x, m[:, None, None] * dv[:, :, None] * dv[:, None, :], width,
+                      kernel, chunk)
     contact = np.zeros((len(points), 2, 2))
-    kinetic = np.zeros((len(points), 2, 2))
     for lo in range(0, len(points), chunk):
         p = points[lo:lo + chunk]
-        d2 = ((p[:, None, :] - x[None, :, :]) ** 2).sum(-1)  # [p, n]
-        phi = _phi(d2, width, kernel)
-        rho[lo:lo + chunk] = phi @ m
-        mom[lo:lo + chunk] = phi @ (m[:, None] * v)
         weight = np.zeros((len(p), len(start)))
         for s, w in zip(_S, _W):
             q = start + s * branch
             weight += w * _phi(((p[:, None, :] - q[None, :, :]) ** 2).sum(-1), width, kernel)
         contact[lo:lo + chunk] = np.einsum("pk,kab->pab", weight, fl)
-        kinetic[lo:lo + chunk] = np.einsum("pn,na,nb->pab", phi, m[:, None] * dv, dv)
     return {"density": rho, "momentum": mom, "contact_stress": contact,
             "kinetic_stress": kinetic, "stress": contact + kinetic}

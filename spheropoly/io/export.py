@@ -86,7 +86,7 @@ def _dump_block(traj, f, n, types, box):
     return "\n".join(lines) + "\n"
 
 
-def inertia_tensor(shape, mass, inertia, angle):
+def inertia_tensor(shape, inertia, angle):
     """(ixx, iyy, izz, ixy) of a grain turned by ``angle`` [rad], about its centroid, in the
     box frame [mass·length²]: the swept outline's second moments (Green's theorem on its
     polygonised boundary), scaled so that izz equals the exact ``inertia``; ixy = −∫xy dm."""
@@ -130,7 +130,7 @@ def _data_file(traj, f, types, box, source):
         c, s = math.cos(theta), math.sin(theta)
         verts = verts @ np.array([[c, s], [-s, c]])
         n = len(verts)
-        ixx, iyy, izz, ixy = inertia_tensor(shape, traj.masses[g], traj.inertias[g], theta)
+        ixx, iyy, izz, ixy = inertia_tensor(shape, traj.inertias[g], theta)
         lines += [f"{g + 1} 1 {6 + 3 * n + 1}", str(n),
                   f"{ixx:.12g} {iyy:.12g} {izz:.12g} {ixy:.12g} 0 0"]
         lines += [f"{vx:.12g} {vy:.12g} 0" for vx, vy in verts]

@@ -15,7 +15,7 @@ Layout::
 
 A frame is complete when its time is written (time is written last, its fill value is NaN):
 a run killed in the middle of a frame leaves that frame's time NaN and every earlier frame
-readable (:func:`complete_frames`).
+readable (spheropoly.io.trajectory.complete_frames).
 """
 
 import csv
@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from .trajectory import TrajectoryWriter, complete_frames
+from .trajectory import TrajectoryWriter
 
-__all__ = ["RunDirectory", "write_csv_atomic", "write_text_atomic", "complete_frames"]
+__all__ = ["RunDirectory", "write_csv_atomic", "write_text_atomic"]
 
 class RunDirectory:
     """Writer for one run's outputs (see module docstring)."""

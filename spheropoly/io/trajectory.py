@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import ConfigError
 
-__all__ = ["TrajectoryWriter", "Trajectory", "complete_frames"]
+__all__ = ["TrajectoryWriter", "Trajectory", "complete_frames", "frame_of"]
 
 PER_FRAME = ("positions", "angles", "velocities", "omegas", "active", "wall_on",
              "wall_force", "wall_torque", "wall_samples", "contact_start",
@@ -47,6 +47,17 @@ def complete_frames(h5):
     t = h5["time"][:]
     bad = np.flatnonzero(~np.isfinite(t))
     return int(bad[0]) if len(bad) else len(t)
+
+
+def frame_of(sim):
+    """The current state of ``sim`` as the dict :meth:`Trajectory.frame` returns (without
+    the wall loads), for analyses that run on a live simulation."""
+    c = sim.contact_forces()
+    return {"time": sim.time, "positions": sim.positions, "angles": sim.angles,
+            "velocities": sim.velocities, "omegas": sim.omegas,
+            "active": sim.active.astype(bool), "wall_on": sim.wall_on.astype(bool),
+            "contact_pair": np.column_stack([c["i"], c["j"]]), "contact_wall": c["wall"],
+            "contact_force": c["force"]}
 
 
 class TrajectoryWriter:
@@ -92,7 +103,7 @@ class TrajectoryWriter:
         f.create_dataset("masses", data=sim.masses)
         f.create_dataset("inertias", data=sim.inertias)
         f.create_dataset("grain_label", data=np.array(labels, dtype=h5py.string_dtype()))
-        f.create_dataset("walls", data=np.hstack([sim.wall_a, sim.wall_b, sim.wall_r[:, None]]))
+        f.create_dataset("walls", data=sim.walls)
         f.flush()
         self._h5 = f
 
@@ -129,10 +140,10 @@ class TrajectoryWriter:
         (force [W, 2], torque [W], samples) averaged since the last frame; default the
         instant's own (samples 0)."""
         f = self._h5
-        if wall_loads is None:
-            wall_loads = (*sim.wall_loads(), 0)
         k = f["time"].shape[0]
         c = sim.contact_forces()
+        if wall_loads is None:
+            wall_loads = (*sim.wall_loads(c), 0)
         start = f["contacts/wall"].shape[0]
         m = len(c["i"])
         for name, value in (("pair", np.column_stack([c["i"], c["j"]])), ("wall", c["wall"]),

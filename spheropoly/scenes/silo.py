@@ -78,8 +78,13 @@ class SiloGeometry:
         lo, hi = self.outlet_corners
         return lo * t, (self.width - hi) * t
 
+    #: The silo's walls in the simulation's order: ``segments()`` walls, then the gate.
+    WALL_NAMES = ("left", "right", "bottom left", "bottom right", "gate")
+    SIDES, BOTTOM = (0, 1), (2, 3, 4)  # indices: side walls; the bottom with the gate
+
     def segments(self):
-        """Wall segments (start, end): left, right, two bottom pieces; then the gate."""
+        """Wall segments (start, end): left, right, two bottom pieces; then the gate
+        (WALL_NAMES)."""
         lo, hi = self.outlet_corners
         h_left, h_right = self.bottom_heights()
         w, h = self.width, self.height

@@ -53,7 +53,7 @@ from ..io.scene_file import resolve_scene
 from ..io.trajectory import TrajectoryWriter
 from ..silo_job import build_silo, geometry_attrs
 
-__all__ = ["ClogRules", "run_campaign", "CHECKPOINT"]
+__all__ = ["ClogRules", "run_campaign", "fixed_rules", "CHECKPOINT"]
 
 #: File name of a campaign's checkpoint inside its folder.
 CHECKPOINT = "checkpoint.pkl"
@@ -268,7 +268,7 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
 
 def _save_checkpoint(path, scene, rules, silo, state, wall_start):
     blob = {"format": 1, "spheropoly_version": __version__, "scene": scene,
-            "rules": _fixed_rules(rules), "silo": silo,
+            "rules": fixed_rules(rules), "silo": silo,
             "state": _Progress(**{**state.__dict__,
                                   "wall_before": state.wall_before
                                   + time.perf_counter() - wall_start})}
@@ -278,7 +278,9 @@ def _save_checkpoint(path, scene, rules, silo, state, wall_start):
     os.replace(tmp, path)
 
 
-def _fixed_rules(rules):
+def fixed_rules(rules):
+    """The fields of a rules dataclass (ClogRules, FlowRules) that say what a run *is*: not
+    how far it goes (EXTENSIBLE) nor how often it checkpoints."""
     return {k: v for k, v in asdict(rules).items()
             if k not in EXTENSIBLE and k != "checkpoint_seconds"}
 
@@ -296,8 +298,8 @@ def _load_checkpoint(path, scene, rules):
     if blob["scene"] != scene:
         raise ConfigError(f"{path}: the checkpoint was made for another scene; continue it with "
                           "the scene it was made for (campaign.json [scene]) or use a new folder")
-    if blob["rules"] != _fixed_rules(rules):
-        changed = sorted(k for k in blob["rules"] if blob["rules"][k] != _fixed_rules(rules)[k])
+    if blob["rules"] != fixed_rules(rules):
+        changed = sorted(k for k in blob["rules"] if blob["rules"][k] != fixed_rules(rules)[k])
         raise ConfigError(f"{path}: the checkpoint was made with other clog rules "
                           f"({', '.join(changed)}); "
                           "only clogs and max_time may change when a campaign is continued")
@@ -328,10 +330,9 @@ def _write(out, scene, rules, state, silo, wall_start):
     mean, err, n = mean_avalanche(sizes)
     seconds = state.wall_before + time.perf_counter() - wall_start
     sim = silo.sim
-    current = not state.fresh  # the current silo has run (a fresh one has not)
-    ks = state.kernel_seconds_before + (sim.timings["kernel_seconds"] if current else 0.0)
-    steps = state.particle_steps_before + (sim.timings["particle_steps"] if current else 0)
-    discharge = state.discharge_before + (sim.time - silo.t_open if current else 0.0)
+    ks = state.kernel_seconds_before + sim.timings["kernel_seconds"]
+    steps = state.particle_steps_before + sim.timings["particle_steps"]
+    discharge = state.discharge_before + sim.time - silo.t_open
     rates = np.array([r["flow_rate"] for r in records], dtype=float)
     summary = {
         "spheropoly_version": __version__,
@@ -346,10 +347,10 @@ def _write(out, scene, rules, state, silo, wall_start):
         "mean_avalanche": mean, "mean_avalanche_error": err,
         "jamming": [jamming_probability(sizes, k) for k in (10, 30, 100, 300)] if n else [],
         "flow_rate": float(np.nanmean(rates)) if np.isfinite(rates).any() else float("nan"),
-        "accounting": silo.accounting() if silo.sim._built else {},
+        "accounting": silo.accounting(),
         "timings": {"wall_seconds": seconds, "kernel_seconds": ks, "particle_steps": steps,
                     "wall_seconds_per_clog": seconds / len(records) if records else None},
-        "dt": sim.dt if sim._built else None,
+        "dt": sim.dt,
     }
     write_text_atomic(out / "campaign.json", json.dumps(summary, indent=2, default=float))
     return summary

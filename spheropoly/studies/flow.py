@@ -25,10 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.flow import fit_beverloo
+from ..analysis.clogging import pooled_flow_rate
+from ..analysis.flow import fit_beverloo, steady_flow
 from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..silo_job import build_silo, run_silo
+from .campaign import ClogRules, run_campaign
 
 __all__ = ["FlowRules", "run_flow", "flow_row", "aggregate_flow", "beverloo_report"]
 
@@ -72,10 +74,6 @@ def _flow_with_restarts(scene, run_dir, rules):
     """A campaign that runs for ``duration`` whatever the clogs; the rate of its flowing
     periods: the first cut by MSER-5; one period — its batch-means error; several — the rate
     pooled over them, Σ(n − 1)/ΣT, with the ratio-estimator error."""
-    from ..analysis.clogging import pooled_flow_rate
-    from ..analysis.flow import steady_flow
-    from .campaign import ClogRules, run_campaign
-
     summary = run_campaign(scene, run_dir, ClogRules(clogs=10 ** 9, max_time=rules.duration,
                                                      restart="local"), overwrite=True)
     lines = (Path(run_dir) / "exits.csv").read_text().splitlines()[1:]
@@ -102,8 +100,9 @@ def flow_row(summary):
     """The runs.csv fields of a finished flow run."""
     q = summary["flow_rate"]
     return {"flow_rate": q["rate"], "flow_rate_error": q["error"], "exits": summary["exits"],
-            "permanent_clogs": summary.get("clogs", 0)
-            if isinstance(summary.get("clogs", 0), int) else len(summary["clogs"]),
+            # a campaign counts its permanent clogs; a run lists every clog with a flag
+            "permanent_clogs": summary["clogs"] if isinstance(summary["clogs"], int)
+            else sum(1 for c in summary["clogs"] if c["permanent"]),
             "transient_cut": q.get("cut", float("nan")),
             "mass_flow_rate": summary["mass_flow_rate"], "ended_by": summary["ended_by"],
             "wall_seconds": summary["timings"]["total_wall_seconds"]}
@@ -153,13 +152,12 @@ def beverloo_report(aggregate, out, diameter=1.0):
 
 
 def _plot(aggregate, fits, shapes, path):
-    import os
-
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..viz.figure import save_figure
     from ..viz.silo_plots import COLORS
 
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
@@ -191,7 +189,4 @@ def _plot(aggregate, fits, shapes, path):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
-    tmp = str(path) + ".tmp.png"
-    fig.savefig(tmp, dpi=130)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)

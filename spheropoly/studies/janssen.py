@@ -24,7 +24,6 @@ Writes ``DIR/janssen.json`` (the fits with their standard errors, per column the
 import copy
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +33,7 @@ from ..analysis.stress import coarse_grained
 from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import read_toml, resolve_scene
+from ..io.trajectory import frame_of
 from ..silo_job import build_silo
 
 __all__ = ["load_janssen", "run_janssen"]
@@ -85,7 +85,7 @@ def _settle(silo, cfg):
     return silo.kinetic_energy_per_grain()
 
 
-def _column(scene, cfg, progress):
+def _column(scene, cfg):
     silo = build_silo(scene)
     silo.fill()
     ke = _settle(silo, cfg)
@@ -99,8 +99,8 @@ def _column(scene, cfg, progress):
     force = np.mean(samples, axis=0)
     g = float(np.hypot(*sim.gravity))
     mass = float(sim.masses[sim.active.astype(bool)].sum())
-    bottom = force[2:].sum(axis=0)  # bottom left, bottom right, gate
-    sides = force[:2]
+    bottom = force[list(silo.geometry.BOTTOM)].sum(axis=0)  # the bottom pieces and the gate
+    sides = force[list(silo.geometry.SIDES)]
     top = float(sim.positions[:, 1].max() + silo.reach)
     return silo, {
         "grains": int(sim.n_grains), "mass": mass, "apparent_mass": -float(bottom[1]) / g,
@@ -140,7 +140,7 @@ def run_janssen(path, out, *, progress=True, overwrite=False):
         bar = tqdm(total=len(scenes), desc="janssen columns", unit="column", dynamic_ncols=True)
     columns, last = [], None
     for scene in scenes:
-        last, col = _column(scene, cfg, progress)
+        last, col = _column(scene, cfg)
         columns.append(col)
         if bar:
             bar.update(1)
@@ -158,12 +158,7 @@ def run_janssen(path, out, *, progress=True, overwrite=False):
     lam_mass_err = m_inf_err / (rho_b * width)
     # stress profile of the tallest column
     sim = last.sim
-    frame = {"positions": sim.positions, "angles": sim.angles, "velocities": sim.velocities,
-             "omegas": sim.omegas, "active": sim.active.astype(bool)}
-    c = sim.contact_forces()
-    frame.update(contact_pair=np.column_stack([c["i"], c["j"]]), contact_wall=c["wall"],
-                 contact_force=c["force"])
-    walls = np.hstack([sim.wall_a, sim.wall_b, sim.wall_r[:, None]])
+    frame, walls = frame_of(sim), sim.walls
     w = cfg["kernel_width"]
     top = columns[-1]["fill_height"]
     zs = np.arange(1.5 * w, top - 1.5 * w, 0.5 * w)
@@ -210,6 +205,8 @@ def _plot(r, m, ma, depth, syy, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..viz.figure import save_figure
+
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
     x = np.linspace(0, max(m) * 1.05, 100)
     fit = r["apparent_mass_fit"]
@@ -236,7 +233,4 @@ def _plot(r, m, ma, depth, syy, path):
                  f"{r['lambda_janssen_mobilised']:.2f}", fontsize=8)
     a2.legend(fontsize=7)
     fig.tight_layout()
-    tmp = str(path) + ".tmp.png"
-    fig.savefig(tmp, dpi=130)
-    plt.close(fig)
-    os.replace(tmp, path)
+    save_figure(fig, path)

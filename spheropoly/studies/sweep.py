@@ -44,7 +44,7 @@ from ..analysis.clogging import jamming_probability, mean_avalanche, pooled_flow
 from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import SCHEMA, read_toml, resolve_scene
-from .campaign import EXTENSIBLE, ClogRules, run_campaign
+from .campaign import ClogRules, fixed_rules, run_campaign
 from .flow import FlowRules, aggregate_flow, beverloo_report, flow_row, run_flow
 
 __all__ = ["load_sweep", "expand", "run_sweep", "run_points", "finished", "JAMMING_N"]
@@ -76,8 +76,9 @@ def load_sweep(path, overrides=None):
                           + ", ".join(sorted(fields)))
     extra = {k: v for k, v in (overrides or {}).items() if v is not None}
     if set(extra) - fields:
+        other = "[campaign] (clogging)" if section == "flow" else "[flow]"
         raise ConfigError(f"--{min(set(extra) - fields).replace('_', '-')}: applies to "
-                          f"clogging campaigns, not to the [{section}] study of {path}")
+                          f"{other} studies, not to the [{section}] study of {path}")
     rules = cls(**{**given, **extra}).check(source=f"{path}: {section}")
     grid = data.get("grid", {})
     if not grid:
@@ -113,9 +114,8 @@ def expand(base, grid, source="sweep"):
 
 def run_name(label, scene, rules):
     """Readable label plus a hash of everything that defines the run."""
-    fixed = {k: v for k, v in rules.__dict__.items()
-             if k not in EXTENSIBLE and k != "checkpoint_seconds"}
-    blob = json.dumps({"scene": scene, "rules": fixed}, sort_keys=True, default=str)
+    blob = json.dumps({"scene": scene, "rules": fixed_rules(rules)}, sort_keys=True,
+                      default=str)
     digest = hashlib.sha1(blob.encode()).hexdigest()[:10]
     parts = []
     for key, value in label.items():

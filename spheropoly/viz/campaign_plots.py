@@ -10,7 +10,6 @@
 Lengths in grain diameters, times in the scene's unit.
 """
 
-import os
 
 import matplotlib
 
@@ -18,18 +17,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .figure import save_figure  # noqa: E402
 from .silo_plots import COLORS, draw_grains  # noqa: E402
 
 __all__ = ["save_clog_snapshots", "save_campaign_discharge"]
-
-
-def _save(fig, path):
-    path = os.fspath(path)
-    root, ext = os.path.splitext(path)
-    tmp = root + ".tmp" + ext
-    fig.savefig(tmp, dpi=130)
-    plt.close(fig)
-    os.replace(tmp, path)
 
 
 def save_clog_snapshots(panels, path):
@@ -76,7 +67,7 @@ def save_clog_snapshots(panels, path):
     fig.suptitle("First permanent clog of each campaign (coloured: the arch region, lifted by "
                  "the local restart)", fontsize=9.5)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return path
 
 
@@ -104,7 +95,7 @@ def save_campaign_discharge(curves, path):
         ax.legend(fontsize=7.5, loc="upper left")
     axes[0][0].set_ylabel("grains out, N(t)")
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path)
     return path
 
 

@@ -8,7 +8,6 @@
 """
 
 import json
-import os
 from pathlib import Path
 
 import matplotlib
@@ -19,16 +18,10 @@ import numpy as np
 
 from ..analysis.clogging import avalanche_ccdf, fit_mean_avalanche
 from ..io.run_dir import write_csv_atomic, write_text_atomic
+from .figure import save_figure
 from .silo_plots import COLORS
 
 __all__ = ["save_clogging_plots"]
-
-
-def _save(fig, path):
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, path)
 
 
 def _points(aggregate, shape):
@@ -69,7 +62,7 @@ def save_clogging_plots(aggregate, out, jamming_n=(10, 30, 100)):
     ax.set_title("Mean avalanche size between clogs (± standard error)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    _save(fig, out / "mean_avalanche.png")
+    save_figure(fig, out / "mean_avalanche.png")
     write_csv_atomic(out / "mean_avalanche.csv", table,
                ["shape", "outlet", "clogs", "mean_avalanche", "mean_avalanche_error"])
     write_text_atomic(out / "fits.json", json.dumps(fits, indent=2))
@@ -96,7 +89,7 @@ def save_clogging_plots(aggregate, out, jamming_n=(10, 30, 100)):
     ax.set_title("Jamming probability (Wilson 95 % intervals)")
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    _save(fig, out / "jamming.png")
+    save_figure(fig, out / "jamming.png")
     write_csv_atomic(out / "jamming.csv", table,
                      ["shape", "outlet", "N", "J", "low", "high", "clogs"])
     # CCDFs
@@ -117,6 +110,6 @@ def save_clogging_plots(aggregate, out, jamming_n=(10, 30, 100)):
     ax.set_title("Avalanche size distributions")
     ax.legend(fontsize=7)
     fig.tight_layout()
-    _save(fig, out / "ccdf.png")
+    save_figure(fig, out / "ccdf.png")
     write_csv_atomic(out / "ccdf.csv", table, ["shape", "outlet", "s", "ccdf"])
     return fits

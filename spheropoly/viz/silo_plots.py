@@ -7,6 +7,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import PolyCollection  # noqa: E402
 
+from .figure import save_figure  # noqa: E402
+
 __all__ = ["draw_silo", "draw_grains", "save_snapshots", "save_discharge_curves"]
 
 COLORS = ["#4c72b0", "#dd8452", "#55a868", "#c44e52", "#8172b3", "#937860"]
@@ -66,9 +68,7 @@ def save_snapshots(results, path):
                   f"(whole run: {s['exits']} exits, {s['ended_by']})",
                   color=COLORS[k % len(COLORS)], top=top)
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=150)
 
 
 def save_discharge_curves(results, path):
@@ -99,6 +99,4 @@ def save_discharge_curves(results, path):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=150)
