@@ -43,10 +43,11 @@ def _shape_family(kind):
     raise ValueError(f"unknown benchmark shape {kind!r}; use one of {SHAPES}")
 
 
-def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7, skin=None):
+def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7, skin=None, threads="auto"):
     """The benchmark scene (a Simulation, not yet run). Lengths in grain diameters.
 
     ``kind``: "disk", "hexagon", "cow", or any Shape (rescaled to the diameters).
+    ``threads``: the Simulation's thread rule ("auto" tunes it; a number fixes it).
     """
     rng = np.random.default_rng(seed)
     family = _shape_family(kind)
@@ -59,7 +60,7 @@ def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7, skin=None):
     spacing = 2.2 * max(s.bounding_radius for s in shapes)  # loose: no two grains touch
     per_row = int((width - spacing) // spacing)
     top = spacing * (n // per_row + 2)
-    sim = Simulation(model=model, gravity=(0.0, -9.81), dt="auto", skin=skin,
+    sim = Simulation(model=model, gravity=(0.0, -9.81), dt="auto", skin=skin, threads=threads,
                      domain=((-1.0, -1.0), (width + 1.0, top + 2.0)))
     for k in range(n):
         row, col = divmod(k, per_row)
@@ -78,7 +79,7 @@ def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, ski
         numba.set_num_threads(threads)
     warm = settle_scene(kind, n=min(n, 200))
     warm.run(steps=warmup_steps)  # compiles (or loads the cache); not timed
-    sim = settle_scene(kind, n=n, skin=skin)
+    sim = settle_scene(kind, n=n, skin=skin, threads="auto" if threads is None else threads)
     sim.ensure_built()
     e0 = sim.energy()
     steps = int(math.ceil(duration / sim.dt))
@@ -96,7 +97,7 @@ def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, ski
         "shape": kind,
         "grains": n,
         "vertices_per_grain": float(np.mean([s.n_vertices for s in sim.shapes])),
-        "threads": numba.get_num_threads(),
+        "threads": sim.tuner.current,
         "dt": sim.dt,
         "steps": steps,
         "simulated_time": steps * sim.dt,

@@ -18,6 +18,7 @@ from .kernels.broadphase import build_edge_grids
 from .kernels.contact import CORE_CROSSING, KIND_WALL
 from .model import ContactModel
 from .shapes import Shape, pack_shapes
+from .thread_tuner import ThreadTuner
 
 __all__ = ["Simulation"]
 
@@ -90,11 +91,15 @@ class Simulation:
       max_overlap_fraction: stop when an overlap exceeds this fraction of the smaller sweep
         radius of the pair (beyond it the cores nearly touch and contacts can be lost).
       chunk: steps per kernel call (the Python loop checks and reports between chunks).
+      threads: numba threads per kernel call: ``"auto"`` (default) times the chunks and keeps
+        the fastest count from 1 to numba's thread count, re-tuning as the load of the machine
+        changes (spheropoly.thread_tuner; the trajectory does not depend on it); a whole
+        number fixes the count.
     """
 
     def __init__(self, model, *, wall_model=None, gravity=(0.0, -9.81), dt="auto",
                  integrator="verlet", domain=None, skin=None, max_overlap_fraction=1.0,
-                 chunk=200):
+                 chunk=200, threads="auto"):
         if not isinstance(model, ContactModel):
             raise ConfigError("Simulation [model]: expected a spheropoly.ContactModel")
         wall_model = model if wall_model is None else wall_model
@@ -120,6 +125,11 @@ class Simulation:
         self._skin_request = skin
         self.max_overlap_fraction = float(max_overlap_fraction)
         self.chunk = int(chunk)
+        if not (threads == "auto" or (isinstance(threads, int) and not isinstance(threads, bool)
+                                      and threads >= 1)):
+            raise ConfigError(f"Simulation [threads]: must be 'auto' or a whole number ≥ 1, got "
+                              f"{threads!r}")
+        self.tuner = ThreadTuner(threads)
         # the force kernel skips features still apart by their gap at the last build; False
         # evaluates every listed feature (same trajectory, bitwise: a check, not an option)
         self.skip_far_features = True
@@ -507,12 +517,17 @@ class Simulation:
         left = int(steps)
         resume = False
         while left > 0:
+            before = self.tuner.use()
             t_start = _time.perf_counter()
             done, code = self._call(left, resume=resume)
+            seconds = _time.perf_counter() - t_start
+            numba.set_num_threads(before)
+            active = int(self.active.sum())
+            self.tuner.record(seconds, int(done) * active)
             resume = False
-            self.timings["kernel_seconds"] += _time.perf_counter() - t_start
+            self.timings["kernel_seconds"] += seconds
             self.timings["steps"] += int(done)
-            self.timings["particle_steps"] += int(done) * int(self.active.sum())
+            self.timings["particle_steps"] += int(done) * active
             self.time += done * self.dt
             self.step_count += int(done)
             left -= int(done)
@@ -655,7 +670,7 @@ class Simulation:
             "skin_rule": "fixed" if self.skin_rule[2] == 0.0 else (
                 f"per grain: {SKIN_HORIZON_STEPS} steps of travel, "
                 f"{self.skin_rule[0]:.3g}–{self.skin_rule[1]:.3g}"),
-            "threads": numba.get_num_threads(),
+            "threads": self.tuner.describe(),
         }
 
     def contact_forces(self):

@@ -1,0 +1,201 @@
+"""How many numba threads a simulation's kernel calls use: measured, not assumed.
+
+Each step of the kernel is a few parallel regions that end in a barrier. On a quiet machine
+two threads beat one from a few thousand grains up; below that the fork and join of each
+region can cost more than the work it splits. When another process keeps one of the cores
+busy, every barrier waits for the thread the operating system has descheduled: two threads
+then run 3–25× slower than on a quiet machine, while one thread loses only a little.
+
+Two measurements decide, between kernel calls:
+
+* **free cores** (:class:`CoreMonitor`): every ``window`` seconds of wall time, the CPU time
+  the whole machine spent busy (``/proc/stat``) minus this process's own CPU time, over the
+  wall time, is the number of cores other processes keep busy; the thread count never
+  exceeds the cores left (at least one). Time slices of a few milliseconds make short timings
+  of a contended thread count misleading (it sometimes runs at full speed for a slice), so the
+  load of the others is measured directly, over many slices.
+* **chunk timings** (:class:`ThreadTuner`): among the counts the free cores allow, each is
+  timed for a few kernel calls (seconds per particle-step) and the fastest is kept; tuning is
+  repeated after ``reprobe_every`` calls (doubled while the choice holds), at once when the
+  chosen count gets ``slowdown`` times slower, and when the free cores change.
+
+The trajectory does not depend on the thread count (forces are summed per grain in list
+order, never by a parallel reduction): the tuner changes the speed only, never the result
+(tests/test_thread_tuner.py checks runs with 1, 2 and tuned threads bitwise).
+"""
+
+import os
+import time
+
+import numba
+
+__all__ = ["ThreadTuner", "CoreMonitor", "thread_candidates"]
+
+
+def thread_candidates(most):
+    """1, 2, 4, … below ``most``, and ``most`` itself: the counts worth trying."""
+    counts, k = [], 1
+    while k < most:
+        counts.append(k)
+        k *= 2
+    counts.append(int(most))
+    return counts
+
+
+class CoreMonitor:
+    """Cores kept busy by *other* processes, from ``/proc/stat`` and this process's CPU time.
+
+    ``window``: wall seconds between readings. ``others()`` returns the latest estimate
+    [cores] (0.0 where ``/proc/stat`` is missing: then only the timings decide).
+    """
+
+    def __init__(self, window=0.5):
+        self.window = float(window)
+        self.cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
+            else (os.cpu_count() or 1)
+        self.tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+        self.estimate = 0.0
+        self.last = self._read()
+
+    def _read(self):
+        try:
+            with open("/proc/stat") as f:
+                fields = f.readline().split()[1:]
+        except OSError:
+            return None
+        jiffies = [int(x) for x in fields]
+        idle = jiffies[3] + (jiffies[4] if len(jiffies) > 4 else 0)  # idle + iowait
+        busy = (sum(jiffies[:8]) - idle) / self.tick  # user … steal, not guest (in user)
+        return time.perf_counter(), busy, time.process_time()
+
+    def others(self):
+        """Cores other processes kept busy over the last window [cores]."""
+        if self.last is None:
+            return 0.0
+        now = time.perf_counter()
+        if now - self.last[0] < self.window:
+            return self.estimate
+        reading = self._read()
+        wall, busy, mine = (b - a for a, b in zip(self.last, reading))
+        self.last = reading
+        self.estimate = max(0.0, (busy - mine) / wall)
+        return self.estimate
+
+    def free(self):
+        """Whole cores left for this process (at least 1)."""
+        return max(1, int(round(self.cores - self.others())))
+
+    def __getstate__(self):  # a checkpoint keeps the settings, not a stale reading
+        return {"window": self.window}
+
+    def __setstate__(self, state):
+        self.__init__(state["window"])
+
+
+class ThreadTuner:
+    """Choose the numba thread count of each kernel call (see the module docstring).
+
+    ``threads``: ``"auto"`` (tune over :func:`thread_candidates` of numba's thread count when
+    the tuner is made) or a whole number ≥ 1 (always that many).
+    ``probe_calls``: kernel calls timed per candidate; a candidate more than twice as slow as
+    the best finished one is dropped after one call. ``reprobe_every``: calls between
+    tunings, doubled (up to ``reprobe_max``) while the choice holds, reset when it changes.
+    ``slowdown``: tune again when the median of the last three calls costs this many times
+    what the choice cost.
+    """
+
+    def __init__(self, threads="auto", probe_calls=3, reprobe_every=50, reprobe_max=1600,
+                 slowdown=1.6, monitor=None):
+        if threads == "auto":
+            self.candidates = thread_candidates(numba.get_num_threads())
+        else:
+            self.candidates = [min(int(threads), numba.config.NUMBA_NUM_THREADS)]
+        self.monitor = None if self.fixed else (monitor or CoreMonitor())
+        self.probe_calls = int(probe_calls)
+        self.reprobe_first = self.reprobe_every = int(reprobe_every)
+        self.reprobe_max = int(reprobe_max)
+        self.slowdown = float(slowdown)
+        self.cap = self.candidates[-1]
+        self.current = self.candidates[-1]
+        self.chosen_cost = None  # seconds per particle-step when the count was chosen
+        self.recent = []  # costs of the last calls with the chosen count
+        self.since_choice = 0
+        self.tunings = 0  # finished tunings so far (for reports and tests)
+        self._start_probe()
+
+    @property
+    def fixed(self):
+        return len(self.candidates) == 1
+
+    def _allowed(self):
+        return [c for c in self.candidates if c <= self.cap] or [1]
+
+    def _start_probe(self):
+        allowed = self._allowed()
+        self.probing = len(allowed) > 1
+        self.queue = list(allowed)
+        self.probe_costs = {c: [] for c in allowed}
+        self.previous = self.current
+        self.current = self.queue[0] if self.probing else allowed[0]
+        self.recent, self.since_choice = [], 0
+        if not self.probing:
+            self.chosen_cost = None
+
+    def use(self):
+        """Set numba's thread count for the next kernel call; returns the count before."""
+        if self.monitor is not None:
+            cap = min(self.candidates[-1], self.monitor.free())
+            if cap != self.cap:
+                self.cap = cap
+                self._start_probe()
+        before = numba.get_num_threads()
+        if before != self.current:
+            numba.set_num_threads(self.current)
+        return before
+
+    @staticmethod
+    def _median(values):
+        return sorted(values)[len(values) // 2]
+
+    def record(self, seconds, particle_steps):
+        """Report a kernel call: its wall time [s] and particle-steps."""
+        if particle_steps <= 0 or seconds <= 0 or self.fixed:
+            return
+        cost = seconds / particle_steps
+        if self.probing:
+            self._probe(cost)
+            return
+        if self.chosen_cost is None:  # only one count allowed: nothing to compare
+            return
+        self.since_choice += 1
+        self.recent = (self.recent + [cost])[-3:]
+        if (self.since_choice >= self.reprobe_every
+                or (len(self.recent) == 3
+                    and self._median(self.recent) > self.slowdown * self.chosen_cost)):
+            self._start_probe()
+
+    def _probe(self, cost):
+        costs = self.probe_costs[self.current]
+        costs.append(cost)
+        finished = [self._median(v) for c, v in self.probe_costs.items()
+                    if len(v) >= self.probe_calls and c != self.current]
+        hopeless = bool(finished) and cost > 2.0 * min(finished)
+        if len(costs) < self.probe_calls and not hopeless:
+            return
+        self.queue.pop(0)
+        if self.queue:
+            self.current = self.queue[0]
+            return
+        medians = {c: self._median(v) for c, v in self.probe_costs.items() if v}
+        best = min(medians, key=medians.get)
+        self.reprobe_every = (min(2 * self.reprobe_every, self.reprobe_max)
+                              if best == self.previous else self.reprobe_first)
+        self.current, self.chosen_cost = best, medians[best]
+        self.probing, self.recent, self.since_choice = False, [], 0
+        self.tunings += 1
+
+    def describe(self):
+        """For reports: the rule and the count in use."""
+        if self.fixed:
+            return f"{self.current} (fixed)"
+        return f"{self.current} (tuned over {self.candidates}, call by call)"
