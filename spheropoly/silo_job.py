@@ -21,7 +21,7 @@ from .errors import ConfigError
 from .io.run_dir import RunDirectory
 from .io.scene_file import dump_scene, resolve_scene
 from .model import ContactModel
-from .scenes.silo import GrainMix, Silo, SiloGeometry
+from .scenes.silo import GrainMix, Silo, SiloGeometry, auto_stiffness
 from .shapes import load
 
 __all__ = ["build_silo", "run_silo", "DEFAULT_SILO", "CHECKPOINT"]
@@ -40,9 +40,12 @@ DEFAULT_SILO = {
 }
 
 
-def _model(section, fallback=None):
+def _model(section, fallback=None, auto_kn=None):
     merged = dict(fallback or {})
     merged.update({k: v for k, v in section.items() if v is not None})
+    overlap = merged.pop("overlap", None)
+    if merged.get("kn") == "auto":
+        merged["kn"] = auto_kn(0.005 if overlap is None else overlap)
     if "gamma_n" in section:
         merged.pop("restitution", None)
     if merged.get("normal") == "spring":
@@ -69,11 +72,15 @@ def build_silo(scene):
     mix = GrainMix(shapes=shapes, count=int(gr["count"]), diameter=float(gr["diameter"]),
                    dispersion=float(gr["dispersion"]), density=float(gr["density"]),
                    labels=labels)
-    model, _ = _model(scene["model"])
+    run = scene["run"]
+
+    def auto_kn(overlap):
+        return auto_stiffness(geometry, mix.check(geometry), float(run["gravity"]), overlap)
+
+    model, _ = _model(scene["model"], auto_kn=auto_kn)
     wall_model = None
     if any(v is not None for v in scene.get("wall_model", {}).values()):
-        wall_model, _ = _model(scene["wall_model"], fallback=scene["model"])
-    run = scene["run"]
+        wall_model, _ = _model(scene["wall_model"], fallback=scene["model"], auto_kn=auto_kn)
     return Silo(geometry, mix, model, wall_model=wall_model, dt=run["dt"], seed=run["seed"],
                 gravity=run["gravity"], reinject=run["reinject"], integrator=run["integrator"])
 

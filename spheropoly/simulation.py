@@ -660,6 +660,7 @@ class Simulation:
             "rotation": bool(self.rotate),
             "tangential_history": self.model.tangential == "cundall-strack",
             "normal_law": self.model.normal,
+            "kn": self.model.kn,
             "tangential_law": self.model.tangential,
             "integrator": self.integrator,
             "dt": self.dt,

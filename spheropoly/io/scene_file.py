@@ -35,7 +35,10 @@ SCHEMA = {
     "model": {
         "normal": (str, "spring-dashpot", None, "spring-dashpot | spring"),
         "tangential": (str, "cundall-strack", None, "cundall-strack | coulomb | viscous | none"),
-        "kn": (_NUM, 5e5, "positive", "normal stiffness [force/length]"),
+        "kn": ((str, *_NUM), 5e5, "positive", "normal stiffness [force/length], or 'auto': "
+               "from the silo's static load and [overlap]"),
+        "overlap": (_NUM, None, "positive", "with kn = 'auto': the largest overlap wanted, "
+                    "as a fraction of the mean diameter (default 0.005)"),
         "restitution": (_NUM, 0.5, "positive", "coefficient of restitution (spring-dashpot)"),
         "gamma_n": (_NUM, None, "nonnegative", "normal damping instead of restitution"),
         "kt": (_NUM, None, "positive", "tangential stiffness (default k_n for cundall-strack)"),
@@ -141,6 +144,15 @@ def resolve_scene(data, source="scene"):
         out["model"].pop("restitution", None)
     if out["model"]["normal"] == "spring":
         out["model"].pop("restitution", None)
+    for section in ("model", "wall_model"):
+        kn = out[section].get("kn")
+        if isinstance(kn, str) and kn != "auto":
+            raise ConfigError(f"{source} [{section}.kn]: must be 'auto' or a number > 0, got "
+                              f"{kn!r}")
+        overlap = out[section].get("overlap")
+        if overlap is not None and not overlap < 0.1:
+            raise ConfigError(f"{source} [{section}.overlap]: {overlap} is not a small fraction "
+                              "of the diameter; give e.g. 0.005 (half a per cent)")
     dt = out["run"]["dt"]
     if isinstance(dt, str) and dt != "auto":
         raise ConfigError(f"{source} [run.dt]: must be 'auto' or a number > 0, got {dt!r}")

@@ -31,7 +31,7 @@ from ..errors import ConfigError
 from ..model import ContactModel
 from ..simulation import Simulation
 
-__all__ = ["SiloGeometry", "GrainMix", "Silo"]
+__all__ = ["SiloGeometry", "GrainMix", "Silo", "auto_stiffness"]
 
 
 @dataclass(frozen=True)
@@ -160,6 +160,30 @@ class GrainMix:
                 grains.append((scaled[rng.integers(len(scaled))], label))
         order = rng.permutation(len(grains))
         return [grains[k] for k in order]
+
+
+#: Largest contact force in a settled silo over the hydrostatic load p·d of a grain at the
+#: bottom (p = φ ρ g h): measured 2.9 (1000 disks, 20 d wide) and 4.1 (200 disks, 12 d).
+FORCE_CHAIN_FACTOR = 4.0
+#: Packing fraction used to turn the grains' area into a fill height (disks settle at 0.77–0.81).
+FILL_FRACTION = 0.8
+
+
+def auto_stiffness(geometry, grains, gravity=9.81, overlap=0.005):
+    """k_n [force/length] that keeps the largest static overlap near ``overlap`` × d.
+
+    The silo's largest expected load is the weight of the column above its bottom: the
+    grains' area (N π d² (1 + δ²/3) / 4 for area-equivalent diameters uniform in d(1 ± δ))
+    fills a height h = area / (φ W); the hydrostatic pressure there is p = φ ρ g h (Janssen's
+    saturation only lowers it), a grain carries p·d, and force chains concentrate up to
+    ``FORCE_CHAIN_FACTOR`` times that. With δ_max = F_max / k_n:
+    k_n = FORCE_CHAIN_FACTOR · φ ρ g h / overlap. Impacts (grains reinjected at the top)
+    overlap more for an instant; the overlap guard of the simulation watches those.
+    """
+    area = grains.count * math.pi * grains.diameter ** 2 * (1 + grains.dispersion ** 2 / 3) / 4
+    height = area / (FILL_FRACTION * geometry.width)
+    pressure = FILL_FRACTION * grains.density * gravity * height
+    return FORCE_CHAIN_FACTOR * pressure / overlap
 
 
 class Silo:

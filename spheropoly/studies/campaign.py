@@ -3,7 +3,11 @@
 The silo discharges with reinjection (constant head). A clog is *permanent* once no grain has
 left for ``no_exit_time`` or the grains in the silo have been at rest (kinetic energy per grain
 below ``rest_energy`` × m g d) for ``rest_time`` with no exit meanwhile; gaps without exits
-longer than ``tau`` that end by themselves are *temporary* clogs. After a permanent clog:
+longer than ``tau`` that end by themselves are *temporary* clogs. With ``sleep_after`` > 0 a
+silo at rest that long is taken to stay at rest for the remainder of ``rest_time`` (as bodies
+at rest sleep in Box2D): the clog is permanent without simulating it, and its record says
+``by = "asleep"``; docs/benchmarks.md measures that ⟨s⟩ does not change. After a permanent
+clog:
 
 * ``restart="local"``: the grains of the arch region (centres within the outlet width plus
   two diameters of the outlet centre) are lifted and put back at rest at the top; the
@@ -75,6 +79,10 @@ class ClogRules:
     check_every: float = 0.05  # how often the clog rules are checked [time]
     checkpoint_seconds: float = 60.0  # wall time between checkpoints within an avalanche [s]
     movie_time: float = 0.0  # record trajectory.h5 (a frame per check) for this long [time]
+    # > 0: a silo at rest this long sleeps — the clog is permanent without simulating the
+    # rest of rest_time, in which nothing would move (Box2D puts resting bodies to sleep the
+    # same way); 0: simulate all of rest_time [time]
+    sleep_after: float = 0.0
 
     def check(self, source="campaign"):
         if not isinstance(self.clogs, int) or isinstance(self.clogs, bool) or self.clogs < 1:
@@ -86,10 +94,15 @@ class ClogRules:
                     and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{source} [{name}]: must be a finite number > 0, got "
                                   f"{value!r}")
-        if not (isinstance(self.movie_time, (int, float)) and math.isfinite(self.movie_time)
-                and self.movie_time >= 0):
-            raise ConfigError(f"{source} [movie_time]: must be a finite number ≥ 0, got "
-                              f"{self.movie_time!r}")
+        for name in ("movie_time", "sleep_after"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool)
+                    and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{source} [{name}]: must be a finite number ≥ 0, got "
+                                  f"{value!r}")
+        if self.sleep_after > self.rest_time:
+            raise ConfigError(f"{source} [sleep_after]: {self.sleep_after} exceeds rest_time "
+                              f"{self.rest_time}; give 0 (off) or at most rest_time")
         if self.restart not in ("local", "global"):
             raise ConfigError(f"{source} [restart]: {self.restart!r}; use 'local' or 'global'")
         if self.check_every > self.rest_time:
@@ -228,7 +241,8 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
             state.rest_clock = state.rest_clock + rules.check_every if (
                 silo.kinetic_energy_per_grain() < rules.rest_energy) else 0.0
         silent = sim.time - state.last_exit
-        if silent < rules.no_exit_time and state.rest_clock < rules.rest_time:
+        asleep = 0 < rules.sleep_after <= state.rest_clock
+        if silent < rules.no_exit_time and state.rest_clock < rules.rest_time and not asleep:
             if time.perf_counter() - last_checkpoint > rules.checkpoint_seconds:
                 save()
                 last_checkpoint = time.perf_counter()
@@ -246,7 +260,8 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
             "avalanche_duration": state.last_exit - state.start,
             "flow_rate": (state.avalanche - 1) / (state.last_exit - state.start)
             if state.avalanche > 1 and state.last_exit > state.start else float("nan"),
-            "by": "no exit" if silent >= rules.no_exit_time else "at rest",
+            "by": "no exit" if silent >= rules.no_exit_time else (
+                "at rest" if state.rest_clock >= rules.rest_time else "asleep"),
             "arch_grains": len(arch),
         })
         silo.check_accounting()
@@ -282,7 +297,8 @@ def fixed_rules(rules):
     """The fields of a rules dataclass (ClogRules, FlowRules) that say what a run *is*: not
     how far it goes (EXTENSIBLE) nor how often it checkpoints."""
     return {k: v for k, v in asdict(rules).items()
-            if k not in EXTENSIBLE and k != "checkpoint_seconds"}
+            if k not in EXTENSIBLE and k != "checkpoint_seconds"
+            and not (k == "sleep_after" and v == 0)}  # off: the rules as before it existed
 
 
 def _load_checkpoint(path, scene, rules):
@@ -351,6 +367,7 @@ def _write(out, scene, rules, state, silo, wall_start):
         "timings": {"wall_seconds": seconds, "kernel_seconds": ks, "particle_steps": steps,
                     "wall_seconds_per_clog": seconds / len(records) if records else None},
         "dt": sim.dt,
+        "kn": sim.model.kn,
     }
     write_text_atomic(out / "campaign.json", json.dumps(summary, indent=2, default=float))
     return summary

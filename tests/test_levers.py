@@ -1,0 +1,64 @@
+"""Speed levers that must not change the answer they serve (docs/benchmarks.md measures the
+speed-ups): k_n = "auto" from the silo's load, and sleeping silos in clogging campaigns."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from spheropoly.io.scene_file import resolve_scene
+from spheropoly.scenes.silo import GrainMix, SiloGeometry, auto_stiffness
+from spheropoly.shapes import disk
+from spheropoly.silo_job import build_silo
+from spheropoly.studies.campaign import ClogRules, run_campaign
+
+SILO = {"silo": {"width": 12.0, "height": 26.0, "outlet": 2.5},
+        "grains": {"count": 200, "diameter": 1.0, "dispersion": 0.1, "shape": "disk"},
+        "model": {"kn": "auto", "restitution": 0.3, "mu": 0.5},
+        "run": {"seed": 3}}
+
+
+def _rows(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_auto_stiffness_follows_the_weight_of_the_column():
+    geometry = SiloGeometry(width=20.0, height=60.0, outlet=3.0)
+    mix = GrainMix(shapes=[(disk(0.5), 1.0)], count=1000, diameter=1.0, dispersion=0.0)
+    kn = auto_stiffness(geometry, mix, gravity=9.81, overlap=0.005)
+    # h = N π d²/4 / (φ W) = 49.1; p = φ ρ g h = 385.2; k_n = 4 p / 0.005
+    assert kn == pytest.approx(4 * 9.81 * 1000 * np.pi / 4 / 20 / 0.005, rel=1e-12)
+    assert auto_stiffness(geometry, mix, 9.81, 0.01) == pytest.approx(kn / 2, rel=1e-12)
+    wide = SiloGeometry(width=40.0, height=60.0, outlet=3.0)
+    assert auto_stiffness(wide, mix, 9.81, 0.005) == pytest.approx(kn / 2, rel=1e-12)
+
+
+def test_auto_kn_puts_the_largest_overlap_of_a_settled_silo_near_its_target():
+    for overlap in (0.005, 0.02):
+        scene = resolve_scene({**SILO, "model": {**SILO["model"], "overlap": overlap}})
+        silo = build_silo(scene)
+        silo.fill()
+        sim = silo.sim
+        sim.run(until=sim.time + 0.5)
+        force = np.hypot(*sim.contact_forces()["force"].T)
+        deepest = force.max() / sim.model.kn  # linear spring at rest: δ = F / k_n [d]
+        # the estimate is an upper bound of the static load (hydrostatic, chain factor 4):
+        # measured 0.74 (0.5 %) and 0.59 (2 %) of the target: neither over nor far too stiff
+        assert 0.3 * overlap < deepest < 1.0 * overlap, (overlap, deepest)
+
+
+def test_a_sleeping_silo_ends_the_same_clog_earlier(tmp_path):
+    """Up to the first permanent clog both campaigns are the same simulation (bitwise): the
+    avalanche and the clog's start agree exactly; the sleeping one declares it
+    rest_time − sleep_after earlier (to one check)."""
+    rules = dict(clogs=1, max_time=100.0, rest_time=1.0, no_exit_time=5.0)
+    awake = run_campaign(SILO, tmp_path / "awake", ClogRules(**rules))
+    asleep = run_campaign(SILO, tmp_path / "asleep", ClogRules(**rules, sleep_after=0.3))
+    a, b = _rows(tmp_path / "awake" / "avalanches.csv")[0], \
+        _rows(tmp_path / "asleep" / "avalanches.csv")[0]
+    assert a["by"] == "at rest" and b["by"] == "asleep"
+    assert a["avalanche"] == b["avalanche"] and a["clog_start"] == b["clog_start"]
+    early = float(a["detected"]) - float(b["detected"])
+    assert early == pytest.approx(0.7, abs=0.051)
+    assert asleep["timings"]["particle_steps"] < awake["timings"]["particle_steps"]
