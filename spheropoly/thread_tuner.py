@@ -106,6 +106,7 @@ class ThreadTuner:
 
     def __init__(self, threads="auto", probe_calls=3, reprobe_every=50, reprobe_max=1600,
                  slowdown=1.6, monitor=None):
+        self.request = threads
         if threads == "auto":
             self.candidates = thread_candidates(numba.get_num_threads())
         else:
@@ -193,6 +194,14 @@ class ThreadTuner:
         self.current, self.chosen_cost = best, medians[best]
         self.probing, self.recent, self.since_choice = False, [], 0
         self.tunings += 1
+
+    def __getstate__(self):
+        # a checkpoint keeps the rule, not this machine's timings: a run continued elsewhere
+        # (another machine, a dask worker held to one thread) tunes afresh
+        return {"request": self.request}
+
+    def __setstate__(self, state):
+        self.__init__(state["request"])
 
     def describe(self):
         """For reports: the rule and the count in use."""

@@ -137,3 +137,15 @@ def test_the_trajectory_does_not_depend_on_the_thread_count():
 def test_bad_thread_count_is_refused():
     with pytest.raises(ConfigError, match=r"Simulation \[threads\]"):
         Simulation(ContactModel(kn=1e5, restitution=0.5), threads=0)
+
+
+def test_a_pickled_tuner_keeps_its_rule_and_tunes_afresh():
+    import pickle
+
+    tuner = _tuner()
+    _feed(tuner, {1: 30e-9, 2: 20e-9}.get, 10)
+    again = pickle.loads(pickle.dumps(tuner))
+    assert again.request == "auto" and again.tunings == 0 and again.probing == (
+        numba.get_num_threads() > 1)
+    fixed = pickle.loads(pickle.dumps(ThreadTuner(1)))
+    assert fixed.fixed and fixed.current == 1
