@@ -125,6 +125,7 @@ class _Progress:
     kernel_seconds_before: float = 0.0
     particle_steps_before: int = 0
     wall_before: float = 0.0  # wall time of earlier sessions [s]
+    fill_seconds: float = 0.0  # wall time spent filling silos [s]
     fresh: bool = True  # the current silo still has to be filled and opened
     # the avalanche under way (times are simulation times of the current silo)
     start: float = 0.0
@@ -205,7 +206,9 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
             silo = _restart(silo, scene, rules, state, seed)
         if state.fresh:
             state.silos += 1
+            filling = time.perf_counter()
             silo.fill()
+            state.fill_seconds += time.perf_counter() - filling
             silo.open()
             state.fresh = False
             state.start = state.last_exit = silo.sim.time
@@ -365,7 +368,11 @@ def _write(out, scene, rules, state, silo, wall_start):
         "flow_rate": float(np.nanmean(rates)) if np.isfinite(rates).any() else float("nan"),
         "accounting": silo.accounting(),
         "timings": {"wall_seconds": seconds, "kernel_seconds": ks, "particle_steps": steps,
-                    "wall_seconds_per_clog": seconds / len(records) if records else None},
+                    "wall_seconds_per_clog": seconds / len(records) if records else None,
+                    # the discharge alone: what a clog costs once the silo is full
+                    "fill_seconds": state.fill_seconds,
+                    "discharge_seconds_per_clog": (seconds - state.fill_seconds) / len(records)
+                    if records else None},
         "dt": sim.dt,
         "kn": sim.model.kn,
     }
