@@ -82,7 +82,8 @@ def build_silo(scene):
     if any(v is not None for v in scene.get("wall_model", {}).values()):
         wall_model, _ = _model(scene["wall_model"], fallback=scene["model"], auto_kn=auto_kn)
     return Silo(geometry, mix, model, wall_model=wall_model, dt=run["dt"], seed=run["seed"],
-                gravity=run["gravity"], reinject=run["reinject"], integrator=run["integrator"])
+                gravity=run["gravity"], reinject=run["reinject"], integrator=run["integrator"],
+                dt_factor=float(run.get("dt_factor", 1.0)))
 
 
 @dataclass

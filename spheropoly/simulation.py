@@ -91,6 +91,8 @@ class Simulation:
       max_overlap_fraction: stop when an overlap exceeds this fraction of the smaller sweep
         radius of the pair (beyond it the cores nearly touch and contacts can be lost).
       chunk: steps per kernel call (the Python loop checks and reports between chunks).
+      dt_factor: multiplies the automatic Δt (``dt="auto"``); above 1 it trades accuracy for
+        speed (docs/benchmarks.md measures what it costs), at most 2.2 (10 steps per collision).
       threads: numba threads per kernel call: ``"auto"`` (default) times the chunks and keeps
         the fastest count from 1 to numba's thread count, re-tuning as the load of the machine
         changes (spheropoly.thread_tuner; the trajectory does not depend on it); a whole
@@ -99,7 +101,7 @@ class Simulation:
 
     def __init__(self, model, *, wall_model=None, gravity=(0.0, -9.81), dt="auto",
                  integrator="verlet", domain=None, skin=None, max_overlap_fraction=1.0,
-                 chunk=200, threads="auto"):
+                 chunk=200, threads="auto", dt_factor=1.0):
         if not isinstance(model, ContactModel):
             raise ConfigError("Simulation [model]: expected a spheropoly.ContactModel")
         wall_model = model if wall_model is None else wall_model
@@ -121,6 +123,11 @@ class Simulation:
         self.gravity = _vec2("Simulation [gravity]", gravity)
         self.integrator = integrator
         self._dt_request = dt
+        if not (isinstance(dt_factor, (int, float)) and not isinstance(dt_factor, bool)
+                and 0 < dt_factor <= 2.2):
+            raise ConfigError(f"Simulation [dt_factor]: must be a number in (0, 2.2], got "
+                              f"{dt_factor!r} (above 2.2 a collision gets fewer than 10 steps)")
+        self.dt_factor = float(dt_factor)
         self._domain_request = domain
         self._skin_request = skin
         self.max_overlap_fraction = float(max_overlap_fraction)
@@ -274,7 +281,8 @@ class Simulation:
         m_eff = self.mass * factors[shape_of]
         self.m_eff_min = float(m_eff.min())
         self._m_eff_grain = int(np.argmin(m_eff))
-        auto = 0.1 * math.sqrt(self.m_eff_min / max(self.model.kn, self.wall_model.kn))
+        auto = 0.1 * self.dt_factor * math.sqrt(self.m_eff_min / max(self.model.kn,
+                                                                      self.wall_model.kn))
         self.dt = auto if self._dt_request == "auto" else float(self._dt_request)
         self._check_dt(self.m_eff_min)
         diam = math.sqrt(4 * float(np.mean(self.packed.areas[shape_of])) / math.pi)
@@ -664,8 +672,8 @@ class Simulation:
             "tangential_law": self.model.tangential,
             "integrator": self.integrator,
             "dt": self.dt,
-            "dt_rule": ("0.1·√(m_eff,min/k_n), m_eff = m/(1 + m·b²/I)" if self._dt_request == "auto"
-                        else "given"),
+            "dt_rule": (f"{0.1 * self.dt_factor:g}·√(m_eff,min/k_n), m_eff = m/(1 + m·b²/I)"
+                        if self._dt_request == "auto" else "given"),
             "effective_mass_min": self.m_eff_min,
             "skin": self.skin,  # the largest pair gap
             "skin_rule": "fixed" if self.skin_rule[2] == 0.0 else (

@@ -95,6 +95,8 @@ CASES = [
      ["run", "{d}/s.toml", "--out", "{d}/o"], "[run.dt]: must be 'auto' or a number"),
     ("scene-dt-huge", {"s.toml": scene(extra="run = { dt = 0.1 }\n")},
      ["run", "{d}/s.toml", "--out", "{d}/o"], "Δt = 0.1 is too large"),
+    ("scene-dt-factor-large", {"s.toml": scene(extra="run = { dt_factor = 3.0 }\n")},
+     ["run", "{d}/s.toml", "--out", "{d}/o"], "[run.dt_factor]: 3.0 exceeds 2.2"),
     ("scene-kn-zero", {"s.toml": scene(extra="model = { kn = 0 }\n")},
      ["run", "{d}/s.toml", "--out", "{d}/o"], "[model.kn]: must be > 0"),
     ("scene-kn-word", {"s.toml": scene(extra='model = { kn = "soft" }\n')},

@@ -47,6 +47,8 @@ SCHEMA = {
     "wall_model": {},  # same keys as [model]; missing keys fall back to [model]
     "run": {
         "dt": ((str, *_NUM), "auto", None, "'auto' or the time step [time]"),
+        "dt_factor": (_NUM, None, "positive", "multiplies the automatic time step (≤ 2.2; "
+                      "default 1)"),
         "duration": (_NUM, 10.0, "positive", "discharge time after the gate opens [time]"),
         "save_every": (int, 500, "positive", "steps between saved frames (saving changes "
                        "nothing else)"),
@@ -153,6 +155,10 @@ def resolve_scene(data, source="scene"):
         if overlap is not None and not overlap < 0.1:
             raise ConfigError(f"{source} [{section}.overlap]: {overlap} is not a small fraction "
                               "of the diameter; give e.g. 0.005 (half a per cent)")
+    factor = out["run"].get("dt_factor")
+    if factor is not None and not factor <= 2.2:
+        raise ConfigError(f"{source} [run.dt_factor]: {factor} exceeds 2.2 (a collision would "
+                          "get fewer than 10 steps); give at most 2.2")
     dt = out["run"]["dt"]
     if isinstance(dt, str) and dt != "auto":
         raise ConfigError(f"{source} [run.dt]: must be 'auto' or a number > 0, got {dt!r}")

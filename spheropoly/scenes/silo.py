@@ -190,7 +190,8 @@ class Silo:
     """Build, fill and discharge one silo. See the module docstring for the procedure."""
 
     def __init__(self, geometry, grains, model, *, wall_model=None, dt="auto", seed=0,
-                 gravity=9.81, reinject=False, remove_depth=None, integrator="verlet"):
+                 gravity=9.81, reinject=False, remove_depth=None, integrator="verlet",
+                 dt_factor=1.0):
         self.geometry = geometry.check()
         self.grains = grains.check(geometry)
         self.seed = int(seed)
@@ -204,7 +205,7 @@ class Silo:
         self.insert_band = 4 * grains.diameter + 2 * self.reach
         below = self.remove_depth + 6 * self.reach + 5 * grains.diameter
         self.sim = Simulation(model=model, wall_model=wall_model, gravity=(0.0, -gravity),
-                              dt=dt, integrator=integrator,
+                              dt=dt, integrator=integrator, dt_factor=dt_factor,
                               domain=((-2 * self.reach, -below),
                                       (geometry.width + 2 * self.reach,
                                        geometry.height + 4 * self.reach)))
