@@ -27,8 +27,6 @@ import tempfile
 import time
 from pathlib import Path
 
-from spheropoly.io.scene_file import resolve_scene
-from spheropoly.silo_job import build_silo
 from spheropoly.studies.campaign import ClogRules, run_campaign
 
 ROOT = math.sqrt(1 / 9.81)  # √(d/g) [time]
@@ -42,14 +40,14 @@ CONFIGS = {
 }
 
 
-def goldberg_scene(kn, overlap=None, dt="auto", seed=1):
+def goldberg_scene(kn, overlap=None, dt_factor=1.0, seed=1):
     """The scene dict of the silo above (lengths in d)."""
     model = {"kn": kn, "restitution": 0.3, "mu": 0.5}
     if overlap is not None:
         model["overlap"] = overlap
     return {"silo": {"width": 20.0, "height": 60.0, "outlet": 3.0},
             "grains": {"count": 1000, "diameter": 1.0, "dispersion": 0.0, "shape": "disk"},
-            "model": model, "run": {"seed": seed, "dt": dt}}
+            "model": model, "run": {"seed": seed, "dt_factor": dt_factor}}
 
 
 def goldberg_rules(clogs, sleep_after=0.0):
@@ -59,11 +57,7 @@ def goldberg_rules(clogs, sleep_after=0.0):
 
 def run_config(name, clogs, folder):
     cfg = CONFIGS[name]
-    dt = "auto"
-    if "dt_factor" in cfg:  # the automatic step of this scene, times the factor
-        probe = build_silo(resolve_scene(goldberg_scene(cfg["kn"], cfg.get("overlap"))))
-        dt = cfg["dt_factor"] * probe.sim.ensure_built().dt
-    scene = goldberg_scene(cfg["kn"], cfg.get("overlap"), dt)
+    scene = goldberg_scene(cfg["kn"], cfg.get("overlap"), cfg.get("dt_factor", 1.0))
     start = time.perf_counter()
     r = run_campaign(scene, Path(folder) / name,
                      goldberg_rules(clogs, cfg.get("sleep_after", 0.0)), overwrite=True)
