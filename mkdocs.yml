@@ -3,7 +3,7 @@ site_description: 2D discrete-element simulation of granular media with spheropo
 docs_dir: docs
 strict: true
 exclude_docs: |
-  figures/
+  figures/*.py
 nav:
   - Home: index.md
   - Architecture: architecture.md
@@ -16,6 +16,7 @@ nav:
       - A jamming study: tutorial-jamming.md
       - Flow and stress: tutorial-flow.md
   - Benchmarks: benchmarks.md
+  - Benchmark history: benchmarks-history.md
   - API summary: api.md
   - API reference: reference.md
 plugins:

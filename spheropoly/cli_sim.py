@@ -80,6 +80,36 @@ def _cmd_silo(args):
 def _cmd_bench(args):
     from .bench import SHAPES, format_table, run_benchmark, summarize_runs
 
+    if args.report:  # spheropoly bench --report: the generated docs/benchmarks.md
+        import shlex
+        import sys
+
+        from .bench_report import SECTIONS, run_report
+
+        if args.threads is not None and args.threads < 1:
+            raise ConfigError(f"--threads {args.threads}: give a whole number ≥ 1 (or leave it "
+                              "out for all cores)")
+        for name in args.only or []:
+            if name not in SECTIONS:
+                raise ConfigError(f"--only {name}: unknown section; use one of "
+                                  + ", ".join(SECTIONS))
+        if args.out is not None and Path(args.out).exists() and not Path(args.out).is_dir():
+            raise ConfigError(f"--out {args.out}: not a folder; give the folder that holds (or "
+                              "will hold) benchmarks.md")
+        command = "spheropoly " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+        report = run_report(args.out, smoke=args.smoke, only=args.only, progress=True,
+                            command=command, threads=args.threads)
+        where = args.out or "docs"
+        print(f"wrote {where}/benchmarks.md, {where}/figures/bench_*.png (+ CSVs) and "
+              f"{where}/figures/bench_report.json; measured: "
+              f"{', '.join(report['measured']) or 'nothing (read and derived sections only)'}")
+        for name, why in report["errors"].items():
+            print(f"spheropoly: error: section {name} failed ({why}); its previous results "
+                  "(if any) were kept", file=sys.stderr)
+        print(f"total time {report['seconds']:.1f} s")
+        return 1 if report["errors"] else 0
+    if args.out is not None or args.smoke or args.only:
+        raise ConfigError("--out/--smoke/--only: these belong to the report; add --report")
     kinds = args.shape or list(SHAPES)
     if args.threads is not None and args.threads < 1:
         raise ConfigError(f"--threads {args.threads}: give a whole number ≥ 1 (or leave it out "
@@ -311,4 +341,17 @@ def add_commands(sub):
     bench.add_argument("--repeat", type=int, default=1,
                        help="runs per shape; the table gives the median run and the range")
     bench.add_argument("--table", help="also write the markdown table here")
+    bench.add_argument("--report", action="store_true",
+                       help="regenerate the speed-against-error report (docs/benchmarks.md, "
+                            "its figures and figures/bench_report.json) from new measurements")
+    bench.add_argument("--out", metavar="DIR",
+                       help="with --report: folder of benchmarks.md (figures go to "
+                            "DIR/figures/; default: the repository's docs/)")
+    bench.add_argument("--smoke", action="store_true",
+                       help="with --report: tiny sizes (well under a minute), to check it runs")
+    bench.add_argument("--only", action="append", metavar="SECTION",
+                       help="with --report: measure only this section (repeat); the others "
+                            "are kept from DIR/figures/bench_report.json. Sections: "
+                            "integrators, stiffness, vertices, silo, scaling, peers, "
+                            "recommendations, machine")
     bench.set_defaults(func=_cmd_bench)

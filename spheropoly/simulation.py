@@ -63,7 +63,7 @@ def _vec2(name, value):
 
 # the per-grain skin rule (see kernels.broadphase): a grain's half-skin covers its travel over
 # this many steps at its speed at the build, between the base skin and this factor times it.
-# Cows dropped from the benchmark lattice (2000, 8 time units): docs/benchmarks.md
+# Cows dropped from the benchmark lattice (2000, 8 time units): docs/benchmarks-history.md
 SKIN_HORIZON_STEPS = 40
 SKIN_MAX_FACTOR = 4.0
 
@@ -294,7 +294,7 @@ class Simulation:
             # many vertices: candidates grow with the vertex–edge cut-off r_i + r_j + skin, so
             # keep the skin a fraction of the sweep radius (rebuilds are cheap with the edge
             # grids). Settled pile of 2000 cows, r = 0.05 d: skin 0.05/0.035/0.025/0.018 d
-            # gave 1.6/2.1/2.5/2.8e6 particle-steps/s (docs/benchmarks.md)
+            # gave 1.6/2.1/2.5/2.8e6 particle-steps/s (docs/benchmarks-history.md)
             mean_r = float(np.mean(self.packed.radii[shape_of]))
             base = max(0.01 * diam, min(0.1 * diam, 0.4 * mean_r))
         if self._skin_request is not None:  # one gap for all: (smallest, largest, horizon)
@@ -453,6 +453,17 @@ class Simulation:
         self.ev_count = np.array([old], dtype=np.int64)
 
     def _call(self, steps, compute_only=False, resume=False):
+        # every kernel call — steps, and the force recomputations of refresh() after grains
+        # are placed or walls switched — runs on the tuner's thread count: on a busy machine
+        # one recomputation on two threads costs ~17 ms, more than a thousand steps
+        before = self.tuner.use()
+        try:
+            return self._kernel(steps, compute_only, resume)
+        finally:
+            if numba.get_num_threads() != before:
+                numba.set_num_threads(before)
+
+    def _kernel(self, steps, compute_only, resume):
         m, w = self.model, self.wall_model
         exit_y = self._exit if self._exit is not None else -np.inf
         coef = K.GEAR_COEF_DAMPED if m.velocity_dependent else K.GEAR_COEF
@@ -525,11 +536,9 @@ class Simulation:
         left = int(steps)
         resume = False
         while left > 0:
-            before = self.tuner.use()
             t_start = _time.perf_counter()
             done, code = self._call(left, resume=resume)
             seconds = _time.perf_counter() - t_start
-            numba.set_num_threads(before)
             active = int(self.active.sum())
             self.tuner.record(seconds, int(done) * active)
             resume = False
