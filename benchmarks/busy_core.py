@@ -97,7 +97,11 @@ def main(argv=None):
     out = Path(args.out)
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     out.with_suffix(".json").write_text(json.dumps(
-        {"date": time.strftime("%Y-%m-%d %H:%M"), "rows": rows}, indent=2))
+        {"date": time.strftime("%Y-%m-%d %H:%M"), "command": "python benchmarks/busy_core.py",
+         "notes": ["slowdown = quiet rate / rate with a busy loop on one core; target ≤ 2.5 with "
+                   "threads = auto (spheropoly/thread_tuner.py); 'others' is the load other "
+                   "processes put on the cores [cores]"],
+         "rows": rows}, indent=2))
     print("\n".join(lines))
     return 0
 

@@ -17,7 +17,7 @@ Compile time never enters a figure: each kernel is run once before it is timed.
 """
 
 import argparse
-import math
+import json
 import platform
 import time
 from pathlib import Path
@@ -118,13 +118,16 @@ def bound_ns(part_bytes, part_flops, roof, threads):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--grains", type=int, default=2000)
-    parser.add_argument("--table", default="benchmarks/roofline.md")
+    parser.add_argument("--out", default="benchmarks/roofline",
+                        help="writes OUT.md (the table) and OUT.json (for the report)")
     args = parser.parse_args(argv)
     roof = machine()
-    lines = [f"Machine: {platform.processor() or platform.machine()}, "
-             f"{numba.config.NUMBA_NUM_THREADS} cores; triad {roof['memory_GBps']:.1f} GB/s "
-             f"(memory), {roof['l2_GBps']:.1f} GB/s (L2-sized), FMA chains "
-             f"{roof['fma_GFlops']:.1f} GFlop/s.", "",
+    machine_line = (f"Machine: {platform.processor() or platform.machine()}, "
+                    f"{numba.config.NUMBA_NUM_THREADS} cores; triad {roof['memory_GBps']:.1f} "
+                    f"GB/s (memory), {roof['l2_GBps']:.1f} GB/s (L2-sized), FMA chains "
+                    f"{roof['fma_GFlops']:.1f} GFlop/s.")
+    rows = []
+    lines = [machine_line, "",
              "| threads | falling ns/particle-step | settled ns/particle-step | contacts/grain | "
              "ns per contact | grain bound ns | contact bound ns | measured / bound |",
              "|---|---|---|---|---|---|---|---|"]
@@ -138,11 +141,24 @@ def main(argv=None):
         lines.append(f"| {threads} | {c['falling_ns']:.1f} | {c['settled_ns']:.1f} | "
                      f"{c['contacts_per_grain']:.2f} | {per_contact:.1f} | {grain_bound:.2f} | "
                      f"{pair_bound:.2f} | {c['settled_ns'] / total_bound:.0f}× |")
+        rows.append({"threads": threads, "falling ns/particle-step": c["falling_ns"],
+                     "settled ns/particle-step": c["settled_ns"],
+                     "contacts/grain": c["contacts_per_grain"], "ns per contact": per_contact,
+                     "grain bound ns": grain_bound, "contact bound ns": pair_bound,
+                     "measured / bound": c["settled_ns"] / total_bound})
         print(lines[-1], flush=True)
     text = "\n".join(lines) + "\n"
     print(text)
-    if args.table:
-        Path(args.table).write_text(text)
+    out = Path(args.out)
+    out.with_suffix(".md").write_text(text)
+    notes = [machine_line,
+             f"Counted per grain and step: {GRAIN_BYTES} bytes, {GRAIN_FLOPS} flops; per pair: "
+             f"{PAIR_BYTES + 9 * 8 * 2} bytes (with its two rows of results), {PAIR_FLOPS} "
+             "flops (benchmarks/roofline.py). A bound is the slower of moving the bytes at the "
+             "L2-sized triad bandwidth and doing the flops at the FMA-chain rate."]
+    out.with_suffix(".json").write_text(json.dumps(
+        {"date": time.strftime("%Y-%m-%d %H:%M"), "command": "python benchmarks/roofline.py",
+         "notes": notes, "roofs": roof, "rows": rows}, indent=2))
     return 0
 
 

@@ -102,7 +102,11 @@ def main(argv=None):
     out = Path(args.out)
     out.with_suffix(".md").write_text(text)
     out.with_suffix(".json").write_text(json.dumps(
-        {"date": time.strftime("%Y-%m-%d %H:%M"), "clogs": args.clogs, "rows": rows},
+        {"date": time.strftime("%Y-%m-%d %H:%M"), "clogs": args.clogs,
+         "command": f"python benchmarks/silo_levers.py --clogs {args.clogs}",
+         "notes": [line.strip() for line in __doc__.split("Configurations:")[1]
+                   .split("Each row")[0].split("* ") if line.strip()],
+         "rows": rows},
         indent=2))
     return 0
 

@@ -64,7 +64,8 @@ SECTIONS = ("integrators", "stiffness", "vertices", "silo", "scaling", "peers",
 MEASURED = ("integrators", "stiffness", "vertices", "silo", "scaling")
 TITLES = {"integrators": "1. Integrators", "stiffness": "2. Stiffness k_n",
           "vertices": "3. Cow vertex count", "silo": "4. Silo answer against Δt and k_n",
-          "scaling": "5. Scaling", "peers": "6. Peers", "recommendations": "7. Recommendations",
+          "scaling": "5. Scaling", "peers": "6. Peers, levers, busy cores, roofline",
+          "recommendations": "7. Recommendations",
           "machine": "8. Machine and commands"}
 JSON_NAME = "bench_report.json"
 INTEGRATORS = ("verlet", "gear5", "euler")
@@ -769,12 +770,24 @@ def _find_key(meta, keys):
     return None
 
 
-def read_peers(root=None):
-    """``benchmarks/peers/results.json`` as {"found", "path", "date", "command", "columns",
-    "rows", "notes"}, whatever keys it holds (rows: a list of dicts, or a dict of columns)."""
+#: Benchmarks of their own whose tables the report shows beside the peers' (path of the JSON,
+#: the command that writes it, the heading).
+EMBEDDED = (("benchmarks/silo_levers.json", "python benchmarks/silo_levers.py",
+             "Speed levers in a clogging silo"),
+            ("benchmarks/busy_core.json", "python benchmarks/busy_core.py",
+             "With one of the two cores busy"),
+            ("benchmarks/roofline.json", "python benchmarks/roofline.py",
+             "Roofline of the disk step"))
+
+
+def read_peers(root=None, relpath="benchmarks/peers/results.json",
+               command="python benchmarks/peers/run.py"):
+    """A benchmark's JSON (default ``benchmarks/peers/results.json``) as {"found", "path",
+    "date", "command", "columns", "rows", "notes"}, whatever keys it holds (rows: a list of
+    dicts, or a dict of columns)."""
     root = Path(root) if root is not None else Path(__file__).resolve().parents[1]
-    path = root / "benchmarks" / "peers" / "results.json"
-    out = {"found": False, "path": "benchmarks/peers/results.json"}
+    path = root / relpath
+    out = {"found": False, "path": relpath, "command": command}
     if not path.is_file():
         return out
     try:
@@ -796,8 +809,7 @@ def read_peers(root=None):
                columns=columns, notes=notes,
                date=_find_key(meta, ("date", "when", "timestamp", "generated"))
                or mtime.isoformat(timespec="minutes"),
-               command=_find_key(meta, ("command", "cmd", "argv"))
-               or "python benchmarks/peers/run.py")
+               command=_find_key(meta, ("command", "cmd", "argv")) or command)
     return out
 
 
@@ -1567,11 +1579,11 @@ def _md_scaling(r):
         " ".join(text)])
 
 
-def _md_peers(p):
+def _md_peers(p, install="    pip install -e '.[peers]'\n"):
     if not p.get("found"):
         why = f" ({p['error']})" if p.get("error") else ""
-        return (f"No peer results yet: `{p['path']}` does not exist{why}. To produce it:\n\n"
-                "    pip install -e '.[peers]'\n    python benchmarks/peers/run.py\n\n"
+        return (f"No results yet: `{p['path']}` does not exist{why}. To produce it:\n\n"
+                f"{install}    {p['command']}\n\n"
                 "then regenerate this section with `spheropoly bench --report --only peers`.")
     if not p["rows"]:
         return f"`{p['path']}` ({p['date']}) holds no rows."
@@ -1584,7 +1596,7 @@ def _md_peers(p):
     notes = "\n".join(f"* {cell(n)}" for n in p.get("notes", []))
     return "\n\n".join([
         f"From `{p['path']}`, written {p['date']} by `{p['command']}` (shown as it is, not "
-        "measured by this report; `python benchmarks/peers/run.py` measures it again):",
+        f"measured by this report; `{p['command'].split(' --')[0]}` measures it again):",
         _table(p["columns"], [[cell(r.get(k)) for k in p["columns"]] for r in p["rows"]])]
         + ([notes] if notes else []))
 
@@ -1692,6 +1704,9 @@ def render(report, stage):
             parts.append(md(entry["results"]))
         elif name == "peers":
             parts.append(_md_peers(report["peers"]))
+            for entry, (_, _, heading) in zip(report.get("embedded", []), EMBEDDED):
+                parts.append(f"### {heading}")
+                parts.append(_md_peers(entry, install=""))
         elif name == "recommendations":
             parts.append(_md_recommendations(report["recommendations"]))
         else:
@@ -1778,6 +1793,7 @@ def run_report(out=None, smoke=False, only=None, progress=True, command="spherop
     finally:
         tick.close()
     report = {"format": 1, "sections": sections, "peers": read_peers(),
+              "embedded": [read_peers(relpath=path, command=cmd) for path, cmd, _ in EMBEDDED],
               "recommendations": derive_recommendations(sections),
               "machine": machine_info(command),
               "measured": [s for s in todo if s not in errors], "errors": errors}
