@@ -11,8 +11,9 @@ local restart. Lengths in d, g = 9.81, so √(d/g) = 0.319 time units. Configura
 * A: k_n = 5e5, Δt = auto — the settings of the main job;
 * B: k_n = "auto" (largest static overlap 0.5 % of d);
 * C: B + ``sleep_after`` = 0.3 (a silo at rest that long is taken to stay at rest);
-* D: C with the overlap target at 1 % of d;
-* E: D with Δt twice the automatic step.
+* D: C with Δt twice the automatic step (``run.dt_factor = 2``);
+* E: D with the overlap target at 1 % of d (the flow rate of docs/benchmarks.md section 2
+  starts to drift there).
 
 Each row: ⟨s⟩ ± standard error, its difference from A in standard errors (z), particle-steps
 per clog (the work: independent of how busy the machine is), wall seconds per clog of the
@@ -35,7 +36,7 @@ CONFIGS = {
     "A": {"kn": 5e5},
     "B": {"kn": "auto", "overlap": 0.005},
     "C": {"kn": "auto", "overlap": 0.005, "sleep_after": 0.3},
-    "D": {"kn": "auto", "overlap": 0.01, "sleep_after": 0.3},
+    "D": {"kn": "auto", "overlap": 0.005, "sleep_after": 0.3, "dt_factor": 2.0},
     "E": {"kn": "auto", "overlap": 0.01, "sleep_after": 0.3, "dt_factor": 2.0},
 }
 
