@@ -6,7 +6,8 @@
    on arrays that fit the L2 cache) [GB/s] and arithmetic throughput (independent fused
    multiply-adds) [GFlop/s], on all cores, measured with numba like the kernel itself.
 2. The kernel: ns per particle-step of settled disks and of the same disks in free fall (no
-   contacts), with one and two threads. The difference, per contact, is the cost of a contact;
+   contacts), with one and two threads, and the time of a step of 64 disks (what a step costs
+   whatever its size: calls, parallel regions, list checks). The difference, per contact, is the cost of a contact;
    the free fall is the cost of a grain (integration, list checks, the parallel regions).
 3. The bound: bytes and flops each part must move and do — counted from the arrays the disk
    path reads and writes (docs/benchmarks.md has the count) — over the machine's bandwidth and
@@ -104,8 +105,13 @@ def disk_costs(grains, threads, steps=4000):
     k0, p0 = sim.timings["kernel_seconds"], sim.timings["particle_steps"]
     sim.run(steps=steps)
     settled = (sim.timings["kernel_seconds"] - k0) / (sim.timings["particle_steps"] - p0)
+    tiny = settle_scene("disk", n=64, threads=threads)  # the fixed cost of a step: parallel
+    tiny.run(steps=200)                                 # regions, calls, list checks
+    k0, s0 = tiny.timings["kernel_seconds"], tiny.timings["steps"]
+    tiny.run(steps=steps)
+    fixed = (tiny.timings["kernel_seconds"] - k0) / (tiny.timings["steps"] - s0)
     return {"threads": threads, "falling_ns": falling * 1e9, "settled_ns": settled * 1e9,
-            "contacts_per_grain": 2.0 * sim.contact_count() / grains}
+            "contacts_per_grain": 2.0 * sim.contact_count() / grains, "step_us": fixed * 1e6}
 
 
 def bound_ns(part_bytes, part_flops, roof, threads):
@@ -128,9 +134,10 @@ def main(argv=None):
                     f"{roof['fma_GFlops']:.1f} GFlop/s.")
     rows = []
     lines = [machine_line, "",
-             "| threads | falling ns/particle-step | settled ns/particle-step | contacts/grain | "
-             "ns per contact | grain bound ns | contact bound ns | measured / bound |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| threads | µs per step of 64 disks | falling ns/particle-step | settled "
+             "ns/particle-step | contacts/grain | ns per contact | grain bound ns | contact bound "
+             "ns | measured / bound |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for threads in sorted({1, numba.config.NUMBA_NUM_THREADS}):
         c = disk_costs(args.grains, threads)
         pairs = c["contacts_per_grain"] / 2  # each contact is shared by two grains
@@ -138,10 +145,11 @@ def main(argv=None):
         grain_bound = bound_ns(GRAIN_BYTES, GRAIN_FLOPS, roof, threads)
         pair_bound = bound_ns(PAIR_BYTES + 9 * 8 * 2, PAIR_FLOPS, roof, threads)
         total_bound = grain_bound + pairs * pair_bound
-        lines.append(f"| {threads} | {c['falling_ns']:.1f} | {c['settled_ns']:.1f} | "
+        lines.append(f"| {threads} | {c['step_us']:.1f} | {c['falling_ns']:.1f} | {c['settled_ns']:.1f} | "
                      f"{c['contacts_per_grain']:.2f} | {per_contact:.1f} | {grain_bound:.2f} | "
                      f"{pair_bound:.2f} | {c['settled_ns'] / total_bound:.0f}× |")
-        rows.append({"threads": threads, "falling ns/particle-step": c["falling_ns"],
+        rows.append({"threads": threads, "µs per step of 64 disks": c["step_us"],
+                     "falling ns/particle-step": c["falling_ns"],
                      "settled ns/particle-step": c["settled_ns"],
                      "contacts/grain": c["contacts_per_grain"], "ns per contact": per_contact,
                      "grain bound ns": grain_bound, "contact bound ns": pair_bound,
