@@ -1,6 +1,6 @@
 """Where the time of a disk step goes, against what the machine can do (a roofline estimate).
 
-    python benchmarks/roofline.py [--grains 2000] [--table benchmarks/roofline.md]
+    python benchmarks/roofline.py [--grains 2000] [--out benchmarks/roofline]
 
 1. The machine: memory bandwidth (a parallel triad on arrays far larger than the caches, and
    on arrays that fit the L2 cache) [GB/s] and arithmetic throughput (independent fused
@@ -79,6 +79,7 @@ def machine():
         _triad(a, b, c, 0.5, 1)
         t = time.perf_counter()
         _triad(a, b, c, 0.5, reps)
+        # one parallel region per repeat: its fork and join are in the L2 figure (a lower bound)
         result[name] = 3 * 8 * n * reps / (time.perf_counter() - t) / 1e9
     _fma(10, 1)
     n, reps = 1_000_000, 50

@@ -16,8 +16,9 @@ local restart. Lengths in d, g = 9.81, so √(d/g) = 0.319 time units. Configura
   starts to drift there).
 
 Each row: ⟨s⟩ ± standard error, its difference from A in standard errors (z), particle-steps
-per clog (the work: independent of how busy the machine is), wall seconds per clog of the
-discharge (the fill of the first silo is left out, as for the peers), kernel rate. The
+per clog of the discharge (the work: independent of how busy the machine is), wall seconds per
+clog of the discharge (the fill of the first silo is left out of both, as for the peers),
+kernel rate. The
 table goes to OUT.md and the numbers to OUT.json.
 """
 
@@ -66,7 +67,7 @@ def run_config(name, clogs, folder):
     return {"config": name, "kn": r["kn"], "dt": r["dt"],
             "sleep_after": cfg.get("sleep_after", 0.0), "clogs": r["clogs"],
             "mean_s": r["mean_avalanche"], "mean_s_error": r["mean_avalanche_error"],
-            "particle_steps_per_clog": t["particle_steps"] / r["clogs"],
+            "particle_steps_per_clog": t["discharge_particle_steps_per_clog"],
             "discharge_seconds_per_clog": t["discharge_seconds_per_clog"],
             "kernel_rate": t["particle_steps"] / t["kernel_seconds"],
             "wall_seconds": time.perf_counter() - start}

@@ -524,6 +524,14 @@ class Simulation:
         self.active[ids] = 1
         return self.refresh()
 
+    def __setstate__(self, state):
+        # checkpoints written before the thread tuner and dt_factor existed
+        self.__dict__.update(state)
+        if "tuner" not in state:
+            self.tuner = ThreadTuner("auto")
+        if "dt_factor" not in state:
+            self.dt_factor = 1.0
+
     # ---- running ----------------------------------------------------------------------
     def ensure_built(self):
         if not self._built:

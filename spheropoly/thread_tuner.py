@@ -9,8 +9,9 @@ then run 3–25× slower than on a quiet machine, while one thread loses only a 
 Two measurements decide, between kernel calls:
 
 * **free cores** (:class:`CoreMonitor`): every ``window`` seconds of wall time, the CPU time
-  the whole machine spent busy (``/proc/stat``) minus this process's own CPU time, over the
-  wall time, is the number of cores other processes keep busy; the thread count never
+  the cores this process may run on spent busy (``/proc/stat``) minus this process's own CPU
+  time, over the wall time, is the number of cores other processes keep busy (a new value
+  must hold for two windows); the thread count never
   exceeds the cores left (at least one). Time slices of a few milliseconds make short timings
   of a contended thread count misleading (it sometimes runs at full speed for a slice), so the
   load of the others is measured directly, over many slices.
@@ -51,22 +52,29 @@ class CoreMonitor:
 
     def __init__(self, window=0.5):
         self.window = float(window)
-        self.cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
-            else (os.cpu_count() or 1)
+        self.cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
+            else list(range(os.cpu_count() or 1))
+        self.cores = len(self.cpus)
         self.tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
         self.estimate = 0.0
         self.last = self._read()
 
     def _read(self):
+        """(wall [s], busy CPU time of this process's cores [s], own CPU time [s]), or None
+        where /proc/stat is missing or unreadable."""
         try:
             with open("/proc/stat") as f:
-                fields = f.readline().split()[1:]
-        except OSError:
+                lines = [line.split() for line in f if line.startswith("cpu")]
+            # only the cores this process may run on (a container's cpuset on a big host)
+            rows = {int(r[0][3:]): [int(x) for x in r[1:9]] for r in lines
+                    if r[0][3:].isdigit()}
+            busy = 0.0
+            for cpu in self.cpus:
+                j = rows[cpu] + [0] * (8 - len(rows[cpu]))
+                busy += sum(j) - j[3] - j[4]  # user … steal, without idle and iowait
+        except (OSError, ValueError, IndexError, KeyError):
             return None
-        jiffies = [int(x) for x in fields]
-        idle = jiffies[3] + (jiffies[4] if len(jiffies) > 4 else 0)  # idle + iowait
-        busy = (sum(jiffies[:8]) - idle) / self.tick  # user … steal, not guest (in user)
-        return time.perf_counter(), busy, time.process_time()
+        return time.perf_counter(), busy / self.tick, time.process_time()
 
     def others(self):
         """Cores other processes kept busy over the last window [cores]."""
@@ -76,9 +84,12 @@ class CoreMonitor:
         if now - self.last[0] < self.window:
             return self.estimate
         reading = self._read()
+        if reading is None:  # keep the last estimate
+            return self.estimate
         wall, busy, mine = (b - a for a, b in zip(self.last, reading))
         self.last = reading
-        self.estimate = max(0.0, (busy - mine) / wall)
+        if wall > 0:
+            self.estimate = max(0.0, (busy - mine) / wall)
         return self.estimate
 
     def free(self):
@@ -116,8 +127,9 @@ class ThreadTuner:
         self.reprobe_first = self.reprobe_every = int(reprobe_every)
         self.reprobe_max = int(reprobe_max)
         self.slowdown = float(slowdown)
-        self.cap = self.candidates[-1]
+        self.cap = self.pending_cap = self.candidates[-1]
         self.current = self.candidates[-1]
+        self.ascending = False  # the order of the next tuning (flipped each time)
         self.chosen_cost = None  # seconds per particle-step when the count was chosen
         self.recent = []  # costs of the last calls with the chosen count
         self.since_choice = 0
@@ -134,7 +146,10 @@ class ThreadTuner:
     def _start_probe(self):
         allowed = self._allowed()
         self.probing = len(allowed) > 1
-        self.queue = list(allowed)
+        # alternate the order: while the cost per step drifts (a pile forming), the count
+        # timed last would look worse every time
+        self.ascending = not self.ascending
+        self.queue = list(allowed) if self.ascending else list(reversed(allowed))
         self.probe_costs = {c: [] for c in allowed}
         self.previous = self.current
         self.current = self.queue[0] if self.probing else allowed[0]
@@ -146,9 +161,12 @@ class ThreadTuner:
         """Set numba's thread count for the next kernel call; returns the count before."""
         if self.monitor is not None:
             cap = min(self.candidates[-1], self.monitor.free())
-            if cap != self.cap:
+            # a new cap must be seen twice in a row (two windows): a load near half a core
+            # would otherwise flip it, and restart the tuning, call after call
+            if cap != self.cap and cap == self.pending_cap:
                 self.cap = cap
                 self._start_probe()
+            self.pending_cap = cap
         before = numba.get_num_threads()
         if before != self.current:
             numba.set_num_threads(self.current)
@@ -180,6 +198,8 @@ class ThreadTuner:
         costs.append(cost)
         finished = [self._median(v) for c, v in self.probe_costs.items()
                     if len(v) >= self.probe_calls and c != self.current]
+        if self.chosen_cost is not None and self.current != self.previous:
+            finished.append(self.chosen_cost)  # what the count in use cost last time
         hopeless = bool(finished) and cost > 2.0 * min(finished)
         if len(costs) < self.probe_calls and not hopeless:
             return

@@ -92,6 +92,11 @@ def test_json_holds_finite_numbers_for_every_measured_section(smoke):
 
     walk(report)
     assert len(numbers) > 300 and all(math.isfinite(v) for v in numbers)
+    # non-finite numbers are written as null: the measured figures must not be among them
+    for row in report["sections"]["stiffness"]["results"]["rows"]:
+        assert row["status"] != "ok" or None not in (row["Q"], row["max_overlap"]), row
+    for pile in report["sections"]["scaling"]["results"]["disks"]:
+        assert pile["ns_per_particle_step"] is not None
     assert set(report["sections"]) == {"integrators", "stiffness", "vertices", "silo", "scaling"}
     assert all(s["smoke"] for s in report["sections"].values())
 
@@ -146,7 +151,10 @@ def test_cow_vertex_count_fidelity_and_settled_piles(smoke):
     scaling = report["sections"]["scaling"]["results"]
     for pile in scaling["disks"] + list(scaling["shapes"].values()):
         assert pile["contacts_per_grain"] > 2.0 and pile["kinetic_ratio"] < 1e-2, pile
-    assert scaling["spread"] >= 1.0 and scaling["cow_over_square"] > 1.0
+    ns = [pile["ns_per_particle_step"] for pile in scaling["disks"]]
+    assert all(v > 0 for v in ns)
+    assert scaling["spread"] == pytest.approx(max(ns) / min(ns), rel=1e-9)
+    assert scaling["cow_over_square"] > 1.0
 
 
 def test_campaigns_clog(smoke):

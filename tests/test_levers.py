@@ -62,3 +62,15 @@ def test_a_sleeping_silo_ends_the_same_clog_earlier(tmp_path):
     early = float(a["detected"]) - float(b["detected"])
     assert early == pytest.approx(0.7, abs=0.051)
     assert asleep["timings"]["particle_steps"] < awake["timings"]["particle_steps"]
+
+
+def test_continuing_with_another_sleep_rule_is_refused_by_name(tmp_path):
+    from spheropoly.errors import ConfigError
+
+    rules = dict(clogs=1, max_time=100.0, rest_time=1.0, no_exit_time=5.0)
+    run_campaign(SILO, tmp_path / "c", ClogRules(**rules))
+    with pytest.raises(ConfigError, match=r"other clog rules \(sleep_after\)"):
+        run_campaign(SILO, tmp_path / "c", ClogRules(**{**rules, "clogs": 2}, sleep_after=0.3),
+                     resume=True)
+    with pytest.raises(ConfigError, match=r"\[sleep_after\]: 0.01 is shorter than check_every"):
+        ClogRules(sleep_after=0.01).check()

@@ -19,10 +19,16 @@ class FakeMonitor:
         return self.cores
 
 
+needs_two = pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2,
+                               reason="needs two numba threads")
+
+
 def _tuner(most=2, monitor=None, **kw):
     tuner = ThreadTuner("auto", monitor=monitor or FakeMonitor(most), **kw)
     tuner.candidates = thread_candidates(most)
-    tuner.cap = most
+    tuner.cap = tuner.pending_cap = most
+    tuner.monitor = monitor or FakeMonitor(most)
+    tuner.ascending = False
     tuner._start_probe()
     return tuner
 
@@ -45,6 +51,7 @@ def test_candidates():
     assert thread_candidates(8) == [1, 2, 4, 8]
 
 
+@needs_two
 def test_tuner_keeps_the_faster_count_and_stays_on_it():
     tuner = _tuner()
     used = _feed(tuner, {1: 30e-9, 2: 20e-9}.get, 100)
@@ -56,6 +63,7 @@ def test_tuner_keeps_the_faster_count_and_stays_on_it():
     assert used[-30:] == [1] * 30
 
 
+@needs_two
 def test_a_hopeless_count_is_dropped_after_one_call():
     tuner = _tuner()
     used = _feed(tuner, {1: 30e-9, 2: 900e-9}.get, 200)  # two threads on a busy machine
@@ -64,6 +72,7 @@ def test_a_hopeless_count_is_dropped_after_one_call():
     assert tuner.current == 1
 
 
+@needs_two
 def test_a_slowdown_starts_a_new_tuning_at_once():
     tuner = _tuner()
     _feed(tuner, {1: 30e-9, 2: 20e-9}.get, 10)
@@ -74,6 +83,7 @@ def test_a_slowdown_starts_a_new_tuning_at_once():
     assert tuner.current == 1
 
 
+@needs_two
 def test_busy_cores_cap_the_count_and_freed_cores_lift_it():
     monitor = FakeMonitor(2)
     tuner = _tuner(monitor=monitor)
@@ -82,7 +92,7 @@ def test_busy_cores_cap_the_count_and_freed_cores_lift_it():
     assert tuner.current == 2
     monitor.cores = 1
     used = _feed(tuner, costs, 20)
-    assert used == [1] * 20  # capped at once, whatever the timings say
+    assert used[1:] == [1] * 19  # capped once two readings agree, whatever the timings say
     monitor.cores = 2
     _feed(tuner, costs, 10)
     assert tuner.current == 2
@@ -111,13 +121,13 @@ def _hexagon_gas(threads):
     return sim
 
 
+@needs_two
 def test_the_trajectory_does_not_depend_on_the_thread_count():
-    if numba.config.NUMBA_NUM_THREADS < 2:
-        pytest.skip("needs two numba threads")
     runs = {}
     for threads in (1, 2, "auto"):
         sim = _hexagon_gas(threads)
         if threads == "auto":  # switch on every call: the worst case for bitwise equality
+            sim.tuner.monitor = FakeMonitor(2)  # whatever else runs on the machine
             sim.tuner.probe_calls, sim.tuner.reprobe_every = 1, 1
             sim.tuner.reprobe_first = sim.tuner.reprobe_max = 1
         sim.chunk = 50
@@ -139,6 +149,7 @@ def test_bad_thread_count_is_refused():
         Simulation(ContactModel(kn=1e5, restitution=0.5), threads=0)
 
 
+@needs_two
 def test_a_pickled_tuner_keeps_its_rule_and_tunes_afresh():
     import pickle
 
@@ -149,3 +160,25 @@ def test_a_pickled_tuner_keeps_its_rule_and_tunes_afresh():
         numba.get_num_threads() > 1)
     fixed = pickle.loads(pickle.dumps(ThreadTuner(1)))
     assert fixed.fixed and fixed.current == 1
+
+
+def test_the_core_monitor_reads_this_machine():
+    from spheropoly.thread_tuner import CoreMonitor
+
+    monitor = CoreMonitor(window=0.0)
+    assert monitor.cores >= 1
+    assert monitor.others() >= 0.0
+    assert 1 <= monitor.free() <= monitor.cores
+
+
+def test_an_old_simulation_pickle_gets_a_tuner_and_the_default_dt_factor():
+    import pickle
+
+    sim = _hexagon_gas(1)
+    state = dict(sim.__dict__)
+    del state["tuner"], state["dt_factor"]
+    old = Simulation.__new__(Simulation)
+    old.__setstate__(state)
+    again = pickle.loads(pickle.dumps(old))
+    assert again.dt_factor == 1.0 and again.tuner.request == "auto"
+    again.run(steps=50)

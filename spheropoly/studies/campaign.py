@@ -103,6 +103,10 @@ class ClogRules:
         if self.sleep_after > self.rest_time:
             raise ConfigError(f"{source} [sleep_after]: {self.sleep_after} exceeds rest_time "
                               f"{self.rest_time}; give 0 (off) or at most rest_time")
+        if 0 < self.sleep_after < self.check_every:
+            raise ConfigError(f"{source} [sleep_after]: {self.sleep_after} is shorter than "
+                              f"check_every {self.check_every}; one check at rest would end "
+                              "the clog — give 0 (off) or at least check_every")
         if self.restart not in ("local", "global"):
             raise ConfigError(f"{source} [restart]: {self.restart!r}; use 'local' or 'global'")
         if self.check_every > self.rest_time:
@@ -126,6 +130,7 @@ class _Progress:
     particle_steps_before: int = 0
     wall_before: float = 0.0  # wall time of earlier sessions [s]
     fill_seconds: float = 0.0  # wall time spent filling silos [s]
+    fill_particle_steps: int = 0  # kernel work of the fills
     fresh: bool = True  # the current silo still has to be filled and opened
     # the avalanche under way (times are simulation times of the current silo)
     start: float = 0.0
@@ -206,9 +211,10 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
             silo = _restart(silo, scene, rules, state, seed)
         if state.fresh:
             state.silos += 1
-            filling = time.perf_counter()
+            filling, work = time.perf_counter(), silo.sim.timings["particle_steps"]
             silo.fill()
             state.fill_seconds += time.perf_counter() - filling
+            state.fill_particle_steps += silo.sim.timings["particle_steps"] - work
             silo.open()
             state.fresh = False
             state.start = state.last_exit = silo.sim.time
@@ -318,7 +324,8 @@ def _load_checkpoint(path, scene, rules):
         raise ConfigError(f"{path}: the checkpoint was made for another scene; continue it with "
                           "the scene it was made for (campaign.json [scene]) or use a new folder")
     if blob["rules"] != fixed_rules(rules):
-        changed = sorted(k for k in blob["rules"] if blob["rules"][k] != fixed_rules(rules)[k])
+        made, asked = blob["rules"], fixed_rules(rules)
+        changed = sorted(k for k in set(made) | set(asked) if made.get(k) != asked.get(k))
         raise ConfigError(f"{path}: the checkpoint was made with other clog rules "
                           f"({', '.join(changed)}); "
                           "only clogs and max_time may change when a campaign is continued")
@@ -372,7 +379,9 @@ def _write(out, scene, rules, state, silo, wall_start):
                     # the discharge alone: what a clog costs once the silo is full
                     "fill_seconds": state.fill_seconds,
                     "discharge_seconds_per_clog": (seconds - state.fill_seconds) / len(records)
-                    if records else None},
+                    if records else None,
+                    "discharge_particle_steps_per_clog":
+                    (steps - state.fill_particle_steps) / len(records) if records else None},
         "dt": sim.dt,
         "kn": sim.model.kn,
     }
