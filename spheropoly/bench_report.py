@@ -1263,7 +1263,8 @@ def _md_stiffness(r):
         f"(d = 1 ± 10 %), reinjection at the top (constant head), spring–dashpot e = "
         f"{r['model']['restitution']}, Cundall–Strack μ = {r['model']['mu']}, Δt = auto, "
         f"{r['time']:g} time units of discharge; Q from the exit times (start-up cut by "
-        "MSER-5, batch-means error); overlaps over every grain–grain contact sampled each "
+        "MSER-5, batch-means error; pooled over the flowing periods where a clog was "
+        "lifted); overlaps over every grain–grain contact sampled each "
         "0.05 time units after t = 1; one numba thread (a silo of a few hundred grains runs "
         "fastest on one; spheropoly.thread_tuner). ΔQ = Q − Q(stiffest).",
         _table(["k_n", "Δt", "Q ± σ [grains/time]", "ΔQ ± σ", "max δ/d", "mean δ/d",
@@ -1559,12 +1560,13 @@ def _md_scaling(r):
             f"varies by {r['spread']:.2f}× (max/min): "
             + ("**flat within 25 %** (target met)." if r["flat"] else
                "**not flat within 25 %** (target missed)."),
-            f"A settled cow (56 vertices) costs {r['cow_over_square']:.2f}× a rounded square at "
+            f"A settled cow ({r['shapes']['cow'].get('vertices', '?')} vertices) costs "
+            f"{r['cow_over_square']:.2f}× a rounded square at "
             f"N = {r['shapes']['square']['n']}: "
             + ("**within the target of 2×**." if r["cow_target_met"] else
                "**above the target of 2×**."),
-            "Timings on a shared 2-core host scatter by the min–max shown; compare figures of "
-            "one run only."]
+            "Timings scatter by the min–max shown (section 8 names the machine); compare "
+            "figures of one run only."]
     return "\n\n".join([
         "Piles built dense (disks on a triangular lattice of the largest diameter, squares "
         "and cows on the lattice of their bounding boxes, sizes 0.9–1.1 d, 16 rows deep in a "
