@@ -66,7 +66,8 @@ def build_silo(scene):
     shapes, labels = [], []
     for entry in gr["shape"]:
         radius = entry.get("radius")
-        shape = load(entry["name"], radius=radius, size=1.0)
+        shape = load(entry["name"], radius=radius, size=1.0,
+                     max_vertices=entry.get("max_vertices"))
         shapes.append((shape, entry["fraction"]))
         labels.append(Path(entry["name"]).stem)
     mix = GrainMix(shapes=shapes, count=int(gr["count"]), diameter=float(gr["diameter"]),

@@ -97,6 +97,10 @@ CASES = [
      ["run", "{d}/s.toml", "--out", "{d}/o"], "Δt = 0.1 is too large"),
     ("scene-dt-factor-large", {"s.toml": scene(extra="run = { dt_factor = 3.0 }\n")},
      ["run", "{d}/s.toml", "--out", "{d}/o"], "[run.dt_factor]: 3.0 exceeds 2.2"),
+    ("scene-max-vertices-two", {"s.toml": GOOD_SCENE.replace(
+        "grains = { count = 40 }", 'grains = { count = 40, shape = [{ name = "cow", '
+        'max_vertices = 2 }] }')}, ["run", "{d}/s.toml", "--out", "{d}/o"],
+     "[grains.shape.0].max_vertices: 2 cannot outline a grain"),
     ("scene-kn-zero", {"s.toml": scene(extra="model = { kn = 0 }\n")},
      ["run", "{d}/s.toml", "--out", "{d}/o"], "[model.kn]: must be > 0"),
     ("scene-kn-word", {"s.toml": scene(extra='model = { kn = "soft" }\n')},

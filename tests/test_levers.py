@@ -74,3 +74,17 @@ def test_continuing_with_another_sleep_rule_is_refused_by_name(tmp_path):
                      resume=True)
     with pytest.raises(ConfigError, match=r"\[sleep_after\]: 0.01 is shorter than check_every"):
         ClogRules(sleep_after=0.01).check()
+
+
+def test_a_scene_can_cap_the_vertices_of_its_shapes():
+    from spheropoly.shapes import load
+
+    scene = resolve_scene({**SILO, "grains": {**SILO["grains"], "shape": [
+        {"name": "cow", "radius": 0.05, "max_vertices": 16}]}})
+    assert scene["grains"]["shape"][0]["max_vertices"] == 16
+    silo = build_silo(scene)
+    counts = {s.n_vertices for s in silo.shapes}
+    assert counts == {load("cow", radius=0.05, max_vertices=16).n_vertices} and max(counts) <= 16
+    assert max(counts) < load("cow", radius=0.05).n_vertices
+    plain = resolve_scene(SILO)  # not given: not in the resolved scene (sweep hashes unchanged)
+    assert "max_vertices" not in plain["grains"]["shape"][0]

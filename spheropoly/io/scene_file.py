@@ -68,7 +68,7 @@ SCHEMA = {
     },
 }
 SCHEMA["wall_model"] = {k: (t, None, c, d) for k, (t, _, c, d) in SCHEMA["model"].items()}
-_SHAPE_KEYS = {"name": str, "fraction": _NUM, "radius": _NUM}
+_SHAPE_KEYS = {"name": str, "fraction": _NUM, "radius": _NUM, "max_vertices": int}
 
 
 def _type_name(types):
@@ -112,8 +112,15 @@ def _check_shapes(source, value):
             if entry.get(key) is not None:
                 _check_value(f"{where}.{key}", entry[key], types,
                              "positive" if key != "name" else None)
+        if entry.get("max_vertices") is not None and entry["max_vertices"] < 3:
+            raise ConfigError(f"{where}.max_vertices: {entry['max_vertices']} cannot outline a "
+                              "grain; give at least 3 (or leave it out: the outline's own)")
+    # max_vertices only where given: resolved scenes (and the run hashes of sweeps made
+    # before it existed) stay as they were
     return [{"name": e["name"], "fraction": float(e.get("fraction", 1.0)),
-             "radius": e.get("radius")} for e in entries]
+             "radius": e.get("radius"),
+             **({"max_vertices": e["max_vertices"]} if e.get("max_vertices") is not None
+                else {})} for e in entries]
 
 
 def resolve_scene(data, source="scene"):
