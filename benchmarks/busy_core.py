@@ -89,8 +89,8 @@ def main(argv=None):
             print(f"{job:9s} threads={r['threads']:4s} quiet {r['quiet']:.3g} busy "
                   f"{r['busy']:.3g} particle-steps/s: slowdown {r['slowdown']:.2f} "
                   f"(others {r['others_quiet']:.2f} / {r['others_busy']:.2f} cores)", flush=True)
-    lines = ["| job | threads | quiet particle-steps/s | one core busy | slowdown | "
-             "others' load quiet / busy [cores] |", "|---|---|---|---|---|---|"]
+    lines = [("| job | threads | quiet particle-steps/s | one core busy | slowdown | "
+             "others' load quiet / busy [cores] |"), "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['job']} | {r['threads']} | {r['quiet']:.3g} | {r['busy']:.3g} | "
                      f"{r['slowdown']:.2f} | {r['others_quiet']:.2f} / {r['others_busy']:.2f} |")
@@ -98,9 +98,9 @@ def main(argv=None):
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     out.with_suffix(".json").write_text(json.dumps(
         {"date": time.strftime("%Y-%m-%d %H:%M"), "command": "python benchmarks/busy_core.py",
-         "notes": ["slowdown = quiet rate / rate with a busy loop on one core; target ≤ 2.5 with "
+         "notes": [("slowdown = quiet rate / rate with a busy loop on one core; target ≤ 2.5 with "
                    "threads = auto (spheropoly/thread_tuner.py); 'others' is the load other "
-                   "processes put on the cores [cores]"],
+                   "processes put on the cores [cores]")],
          "rows": rows}, indent=2))
     print("\n".join(lines))
     return 0

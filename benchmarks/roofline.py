@@ -135,9 +135,9 @@ def main(argv=None):
                     f"{roof['fma_GFlops']:.1f} GFlop/s.")
     rows = []
     lines = [machine_line, "",
-             "| threads | µs per step of 64 disks | falling ns/particle-step | settled "
+             ("| threads | µs per step of 64 disks | falling ns/particle-step | settled "
              "ns/particle-step | contacts/grain | ns per contact | grain bound ns | contact bound "
-             "ns | measured / bound |",
+             "ns | measured / bound |"),
              "|---|---|---|---|---|---|---|---|---|"]
     for threads in sorted({1, numba.config.NUMBA_NUM_THREADS}):
         c = disk_costs(args.grains, threads)
@@ -161,10 +161,10 @@ def main(argv=None):
     out = Path(args.out)
     out.with_suffix(".md").write_text(text)
     notes = [machine_line,
-             f"Counted per grain and step: {GRAIN_BYTES} bytes, {GRAIN_FLOPS} flops; per pair: "
+             (f"Counted per grain and step: {GRAIN_BYTES} bytes, {GRAIN_FLOPS} flops; per pair: "
              f"{PAIR_BYTES + 9 * 8 * 2} bytes (with its two rows of results), {PAIR_FLOPS} "
              "flops (benchmarks/roofline.py). A bound is the slower of moving the bytes at the "
-             "L2-sized triad bandwidth and doing the flops at the FMA-chain rate."]
+             "L2-sized triad bandwidth and doing the flops at the FMA-chain rate.")]
     out.with_suffix(".json").write_text(json.dumps(
         {"date": time.strftime("%Y-%m-%d %H:%M"), "command": "python benchmarks/roofline.py",
          "notes": notes, "roofs": roof, "rows": rows}, indent=2))

@@ -75,8 +75,8 @@ def run_config(name, clogs, folder):
 
 def table(rows):
     ref = next((r for r in rows if r["config"] == "A"), None)
-    lines = ["| config | k_n | Δt | sleep_after | clogs | ⟨s⟩ | z vs A | particle-steps/clog | "
-             "wall s/clog | kernel particle-steps/s |", "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [("| config | k_n | Δt | sleep_after | clogs | ⟨s⟩ | z vs A | particle-steps/clog | "
+             "wall s/clog | kernel particle-steps/s |"), "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         z = "—"
         if ref is not None and r is not ref:

@@ -23,7 +23,7 @@ from .model import ContactModel
 from .shapes import Shape, disk, load, regular_polygon
 from .simulation import Simulation
 
-__all__ = ["settle_scene", "run_benchmark", "SHAPES"]
+__all__ = ["SHAPES", "run_benchmark", "settle_scene"]
 
 SHAPES = ("disk", "hexagon", "cow")
 
@@ -82,7 +82,7 @@ def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, ski
     sim = settle_scene(kind, n=n, skin=skin, threads="auto" if threads is None else threads)
     sim.ensure_built()
     e0 = sim.energy()
-    steps = int(math.ceil(duration / sim.dt))
+    steps = math.ceil(duration / sim.dt)
     wall = time.perf_counter()
     early = steps - steps // 4
     sim.run(steps=early)

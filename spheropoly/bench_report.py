@@ -52,10 +52,24 @@ from .scenes.silo import GrainMix, Silo, SiloGeometry
 from .shapes import disk, load, regular_polygon
 from .simulation import Simulation
 
-__all__ = ["SECTIONS", "MEASURED", "Sizes", "FULL", "SMOKE", "measure_integrators",
-           "measure_stiffness", "measure_vertices", "measure_silo", "measure_scaling",
-           "read_peers", "derive_recommendations", "machine_info", "render", "run_report",
-           "default_out"]
+__all__ = [
+    "FULL",
+    "MEASURED",
+    "SECTIONS",
+    "SMOKE",
+    "Sizes",
+    "default_out",
+    "derive_recommendations",
+    "machine_info",
+    "measure_integrators",
+    "measure_scaling",
+    "measure_silo",
+    "measure_stiffness",
+    "measure_vertices",
+    "read_peers",
+    "render",
+    "run_report",
+]
 
 #: Section names, in the page's order (``--only`` takes these).
 SECTIONS = ("integrators", "stiffness", "vertices", "silo", "scaling", "peers",
@@ -318,7 +332,7 @@ def gas_rows(sizes, tick):
                 sim.ensure_built()
                 row["dt"] = sim.dt
                 e0 = sim.energy()["total"]
-                steps = int(round(sizes.gas_time / sim.dt))
+                steps = round(sizes.gas_time / sim.dt)
                 every, done, worst, touching = max(1, steps // 200), 0, 0.0, 0
                 while done < steps:
                     sim.run(steps=min(every, steps - done))
@@ -361,7 +375,7 @@ def _disk_box(integrator, dt_factor, seed, speed=3.0, kn=1e5):
 def _trajectory_end(integrator, f, steps_auto, seed):
     """(positions, velocities, kernel seconds) after ``steps_auto`` steps of Δt_auto."""
     sim = _disk_box(integrator, f, seed)
-    sim.run(steps=int(round(steps_auto / f)))
+    sim.run(steps=round(steps_auto / f))
     return sim.positions.copy(), sim.velocities.copy(), sim.timings["kernel_seconds"]
 
 
@@ -1151,21 +1165,21 @@ def _md_integrators(r):
                   _f(_pick(gas["rows"], integ, 1.0, "seconds_per_time_unit"), ".3g")]
                  for integ in INTEGRATORS]
     return "\n\n".join([
-        f"Head-on collision of two unit disks (spring–dashpot, k_n = {res['kn']:g}, "
+        (f"Head-on collision of two unit disks (spring–dashpot, k_n = {res['kn']:g}, "
         f"e = {res['e']:g}, exact theory of the repulsive law), mean of "
         f"the onset phases over one step; Δt_auto = {res['dt_auto']:.3g} "
         f"(~{_f(_pick(res['rows'], 'verlet', 1.0, 'steps_per_contact'), '.0f')} steps per "
-        "contact). **(a) restitution error |e_measured − e| / e:**",
+        "contact). **(a) restitution error |e_measured − e| / e:**"),
         grid(res["rows"], "rel_error", lambda v: _pct(v, 2)),
-        f"**(b) energy error** max |E(t) − E(0)| / E(0) of an elastic, frictionless gas of "
+        (f"**(b) energy error** max |E(t) − E(0)| / E(0) of an elastic, frictionless gas of "
         f"{gas['grains']} cows (library cow, size 0.7, spring law k_n = {gas['kn']:g}) in a "
-        f"walled box, no gravity, over {gas['time']:g} time units:",
+        f"walled box, no gravity, over {gas['time']:g} time units:"),
         grid(gas["rows"], "max_rel_error", lambda v: _f(v, ".2e")),
-        f"**(c) order of convergence:** error at T = {order['steps_auto']} Δt_auto of six "
+        (f"**(c) order of convergence:** error at T = {order['steps_auto']} Δt_auto of six "
         "disks in a box (spring–dashpot e = 0.5, frictionless, several collisions each) "
         f"against the same integrator at Δt = auto/{1 / order['reference_f']:.0f}: the larger "
         "of max |Δx| [d] and max |Δv| / v_rms, mean over "
-        f"{order['seeds']} seeds; order = fitted slope over Δt ≤ Δt_auto.",
+        f"{order['seeds']} seeds; order = fitted slope over Δt ≤ Δt_auto."),
         _table(["integrator"] + [f"{f:g} × auto" for f in ord_factors] + ["order"], ord_rows),
         "**Cost** (one numba thread, cow gas at Δt_auto):",
         _table(["integrator", "ns per particle-step", "kernel s per time unit"], cost_rows),
@@ -1259,14 +1273,14 @@ def _md_stiffness(r):
                         " (Δt ∝ k_n^−1/2).")
     text.append(f"k_n = \"auto\": {r['auto_kn']}.")
     return "\n\n".join([
-        f"A silo {r['width']:g} d wide with an outlet of {r['outlet']:g} d, {r['grains']} disks "
+        (f"A silo {r['width']:g} d wide with an outlet of {r['outlet']:g} d, {r['grains']} disks "
         f"(d = 1 ± 10 %), reinjection at the top (constant head), spring–dashpot e = "
         f"{r['model']['restitution']}, Cundall–Strack μ = {r['model']['mu']}, Δt = auto, "
         f"{r['time']:g} time units of discharge; Q from the exit times (start-up cut by "
         "MSER-5, batch-means error; pooled over the flowing periods where a clog was "
         "lifted); overlaps over every grain–grain contact sampled each "
         "0.05 time units after t = 1; one numba thread (a silo of a few hundred grains runs "
-        "fastest on one; spheropoly.thread_tuner). ΔQ = Q − Q(stiffest).",
+        "fastest on one; spheropoly.thread_tuner). ΔQ = Q − Q(stiffest)."),
         _table(["k_n", "Δt", "Q ± σ [grains/time]", "ΔQ ± σ", "max δ/d", "mean δ/d",
                 "lifted clogs", "kernel s", "ns/particle-step", "threads"], rows),
         _fig("bench_stiffness.png", "flow rate, overlaps and cost against stiffness"),
@@ -1358,7 +1372,7 @@ def _md_vertices(r):
                     + (" (a coarse outline changes the flow)" if len(same) < len(q) else "")
                     + ".")
     return "\n\n".join([
-        f"The library cow (sweep radius {r['radius']:g} d, k_n = {r['kn']:g}) built with "
+        (f"The library cow (sweep radius {r['radius']:g} d, k_n = {r['kn']:g}) built with "
         f"`load(\"cow\", radius={r['radius']:g}, max_vertices=m)`. Fidelity: shapely's "
         "Hausdorff distance between the swept outline and that of the finest cow "
         f"({r['finest_vertices']} vertices, tolerance 0.001 d) [d], and the relative area "
@@ -1366,7 +1380,7 @@ def _md_vertices(r):
         "relaxed, then timed; median of the blocks) and a constant-head silo of "
         f"{r['silo_grains']} cows (W = {r['width']:g} d, D = {r['outlet']:g} d, "
         f"{r['silo_time']:g} time units; clogs lifted after 2 time units without exit, the "
-        "rate pooled over the flowing periods); one numba thread.",
+        "rate pooled over the flowing periods); one numba thread."),
         _table(["max_vertices", "vertices", "Hausdorff [d]", "area error",
                 "pile ns/particle-step", "pile contacts/grain", "silo Q ± σ", "lifted clogs",
                 "silo ns/particle-step", "status"], rows),
@@ -1486,17 +1500,17 @@ def _md_silo(r):
             continue
         rows.append(point + [_f(x["dt"], ".3g"),
                              f"{_f(x['Q'], '.3g')} ± {_f(x['Q_error'], '.2g')}",
-                             f"{_f(x['mean_avalanche'], '.3g')} ± "
-                             f"{_f(x['mean_avalanche_error'], '.2g')}",
+                             (f"{_f(x['mean_avalanche'], '.3g')} ± "
+                             f"{_f(x['mean_avalanche_error'], '.2g')}"),
                              f"{x['clogs']} ({x['ended_by']})", _f(x["discharge_time"], ".3g"),
                              _f(x["kernel_seconds"], ".3g"), _f(x["wall_seconds"], ".3g")])
     return "\n\n".join([
-        f"Clogging campaigns (`run_campaign`, local restarts, {r['clogs']} permanent clogs or "
+        (f"Clogging campaigns (`run_campaign`, local restarts, {r['clogs']} permanent clogs or "
         f"{r['max_time']:g} time units): a silo 12 d wide, outlet 3 d, 200 disks "
         "(d = 1 ± 10 %), the contact model of section 2. Q pooled over the avalanches "
         "(Σ(s − 1)/ΣT, ratio-estimator error); ⟨s⟩ ± its standard error; `sleep_after`: "
         "ClogRules.sleep_after (a silo at rest that long ends the clog without simulating "
-        "the rest of rest_time); one numba thread.",
+        "the rest of rest_time); one numba thread."),
         _table(["Δt / auto", "k_n", "sleep_after", "Δt", "Q ± σ [grains/time]", "⟨s⟩ ± σ",
                 "clogs", "discharge time", "kernel s", "wall s"], rows),
         _fig("bench_silo.png", "flow rate and mean avalanche size against time step and "
@@ -1565,16 +1579,16 @@ def _md_scaling(r):
             f"N = {r['shapes']['square']['n']}: "
             + ("**within the target of 2×**." if r["cow_target_met"] else
                "**above the target of 2×**."),
-            "Timings scatter by the min–max shown (section 8 names the machine); compare "
-            "figures of one run only."]
+            ("Timings scatter by the min–max shown (section 8 names the machine); compare "
+            "figures of one run only.")]
     return "\n\n".join([
-        "Piles built dense (disks on a triangular lattice of the largest diameter, squares "
+        ("Piles built dense (disks on a triangular lattice of the largest diameter, squares "
         "and cows on the lattice of their bounding boxes, sizes 0.9–1.1 d, 16 rows deep in a "
         f"box as wide as N needs, k_n = {r['kn']:g}, e = 0.5, μ = 0.5), relaxed until the "
         "kinetic energy per grain is below 1e-3 m g d (or the relaxation time shown ran out), "
         "then timed in blocks; KE is the ratio at the end of the timing. numba threads are "
         "tuned call by call (spheropoly.thread_tuner, the default); the count in use at the end "
-        "is shown.",
+        "is shown."),
         _table(["grains", "N", "vertices", "ns/particle-step (min–max)", "particle-steps/s",
                 "contacts/grain", "KE / (m g d)", "relaxed [time]", "threads"], rows),
         _fig("bench_scaling.png", "cost per particle-step against N, and cow against square"),
@@ -1597,8 +1611,8 @@ def _md_peers(p, install="    pip install -e '.[peers]'\n"):
 
     notes = "\n".join(f"* {cell(n)}" for n in p.get("notes", []))
     return "\n\n".join([
-        f"From `{p['path']}`, written {p['date']} by `{p['command']}` (shown as it is, not "
-        f"measured by this report; `{p['command'].split(' --')[0]}` measures it again):",
+        (f"From `{p['path']}`, written {p['date']} by `{p['command']}` (shown as it is, not "
+        f"measured by this report; `{p['command'].split(' --')[0]}` measures it again):"),
         _table(p["columns"], [[cell(r.get(k)) for k in p["columns"]] for r in p["rows"]])]
         + ([notes] if notes else []))
 
@@ -1611,19 +1625,19 @@ def _md_recommendations(rec):
                                            f"Δt = {d['f_finest']:g} × auto at k_n = "
                                            f"{d['f_kn']:.0e} and restitution error < 1 %)"
                                            if d.get("f_kn") else ""))
-        rows.append(["disks in a silo", f"{dt}, k_n = {d['kn']:.0e} (softest from which Q "
-                     "stops changing)",
-                     f"Q {_pct(d['dQ_rel'])} from k_n = {d['reference_kn']:.0e} (σ "
+        rows.append(["disks in a silo", (f"{dt}, k_n = {d['kn']:.0e} (softest from which Q "
+                     "stops changing)"),
+                     (f"Q {_pct(d['dQ_rel'])} from k_n = {d['reference_kn']:.0e} (σ "
                      f"{_pct(d['Q_rel_error'])}); deepest overlap "
-                     f"{_f(d['max_overlap'], '.2g')} d",
-                     f"{d['rate']:.3g} particle-steps/s; {d['seconds_per_time']:.3g} s of kernel "
+                     f"{_f(d['max_overlap'], '.2g')} d"),
+                     (f"{d['rate']:.3g} particle-steps/s; {d['seconds_per_time']:.3g} s of kernel "
                      f"per time unit at Δt_auto for {d['grains']} disks "
-                     f"({d['reference_seconds_per_time']:.3g} s at the stiffest)"])
+                     f"({d['reference_seconds_per_time']:.3g} s at the stiffest)")])
     c = rec.get("cows")
     if c:
-        rows.append(["cows in a silo", f"max_vertices = {c['max_vertices']} ({c['vertices']} "
+        rows.append(["cows in a silo", (f"max_vertices = {c['max_vertices']} ({c['vertices']} "
                      f"vertices), sweep radius {c['radius']:g} d, k_n = {c['kn']:.0e}, "
-                     "Δt = auto",
+                     "Δt = auto"),
                      f"outline within {c['hausdorff']:.2g} d of the finest, area "
                      f"{_pct(c['area_error'])}; "
                      + ("the finest measured (no coarser cow met the criteria)"
@@ -1637,20 +1651,20 @@ def _md_recommendations(rec):
     g = rec.get("gas")
     if g and g.get("integrator"):
         rows.append(["energy-conserving gases", f"{g['integrator']}, Δt = {g['f']:g} × auto",
-                     f"energy within {g['max_rel_error']:.2g} over the run (bound "
-                     f"{g['bound']:g})",
-                     f"{g['rate']:.3g} particle-steps/s ({g['seconds_per_time_unit']:.3g} s per "
-                     f"time unit for {g['grains']} cows, one thread)"])
+                     (f"energy within {g['max_rel_error']:.2g} over the run (bound "
+                     f"{g['bound']:g})"),
+                     (f"{g['rate']:.3g} particle-steps/s ({g['seconds_per_time_unit']:.3g} s per "
+                     f"time unit for {g['grains']} cows, one thread)")])
     elif g:
         rows.append(["energy-conserving gases", "none measured",
                      f"no integrator kept the energy within {g['bound']:g}", "—"])
     if not rows:
         return "Nothing measured yet."
     return "\n\n".join([
-        "Derived from the tables above: the cheapest measured setting that meets the "
+        ("Derived from the tables above: the cheapest measured setting that meets the "
         "criterion (\"within\" and \"agrees\": within 1 % or within 2σ of the reference, "
         "whichever is larger; cows also need the outline within the sweep radius and the "
-        "area within 1 % of the finest; gases an energy error below the bound).",
+        "area within 1 % of the finest; gases an energy error below the bound)."),
         _table(["use", "setting", "accuracy", "speed"], rows)])
 
 
@@ -1663,8 +1677,8 @@ def _md_machine(m, sections):
             "smoke" if v.get("smoke") else "full", f"`{v.get('command', '—')}`"]
            for k, v in sections.items() if k in MEASURED]
     return "\n\n".join([_table(["", ""], rows),
-                        "Each measured section, when and how it was last measured (`--only` "
-                        "keeps the others from the previous run):",
+                        ("Each measured section, when and how it was last measured (`--only` "
+                        "keeps the others from the previous run):"),
                         _table(["section", "measured", "took", "sizes", "command"], per)])
 
 
@@ -1681,16 +1695,16 @@ def render(report, stage):
     stage = Path(stage)
     sections = report["sections"]
     smoke = any(sections.get(k, {}).get("smoke") for k in MEASURED)
-    parts = ["# Benchmarks", "<!-- generated by `spheropoly bench --report`; do not edit: "
-             "rerun it -->",
-             "Speed against error, measured by `spheropoly bench --report` on the machine of "
+    parts = ["# Benchmarks", ("<!-- generated by `spheropoly bench --report`; do not edit: "
+             "rerun it -->"),
+             ("Speed against error, measured by `spheropoly bench --report` on the machine of "
              "[section 8](#8-machine-and-commands): every table, figure and sentence below "
              "comes from that run (the numbers are in `figures/bench_report.json`). Earlier "
              "hand-made measurements, round by round: [Benchmark history]"
-             "(benchmarks-history.md). The settling benchmark alone: `spheropoly bench`.",
-             "Costs are kernel time only (a warm-up compiles the kernels first), per "
+             "(benchmarks-history.md). The settling benchmark alone: `spheropoly bench`."),
+             ("Costs are kernel time only (a warm-up compiles the kernels first), per "
              "particle-step (one grain advanced by one step); lengths in grain diameters d, "
-             "time in the simulation unit with g = 9.81."]
+             "time in the simulation unit with g = 9.81.")]
     if smoke:
         parts.append("> **Smoke sizes** (`--smoke`): tiny runs that check the report, not "
                      "numbers to quote.")

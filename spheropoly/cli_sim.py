@@ -47,8 +47,12 @@ def _fresh_folder(base):
 
 
 def _cmd_silo(args):
-    from .studies.silo_comparison import (DEFAULT_CLOGS, DEFAULT_OUTLETS, DEFAULT_SCENE,
-                                          run_comparison)
+    from .studies.silo_comparison import (
+        DEFAULT_CLOGS,
+        DEFAULT_OUTLETS,
+        DEFAULT_SCENE,
+        run_comparison,
+    )
 
     scene = copy.deepcopy(DEFAULT_SCENE)
     if args.width is not None:

@@ -24,7 +24,7 @@ from .model import ContactModel
 from .scenes.silo import GrainMix, Silo, SiloGeometry, auto_stiffness
 from .shapes import load
 
-__all__ = ["build_silo", "run_silo", "DEFAULT_SILO", "CHECKPOINT"]
+__all__ = ["CHECKPOINT", "DEFAULT_SILO", "build_silo", "run_silo"]
 
 #: A run directory's checkpoint (a Python pickle of the silo and the run's counters).
 CHECKPOINT = "checkpoint.pkl"
@@ -158,10 +158,10 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
         state.frames = 1
         _save_checkpoint(out.path, scene, silo, state, wall_start)
     save_every = int(run["save_every"])
-    check_steps = max(1, int(round(clog_cfg["check_every"] / sim.dt)))
+    check_steps = max(1, round(clog_cfg["check_every"] / sim.dt))
     ckpt_every = int(run["checkpoint_every"])
     duration = float(run["duration"])
-    total_steps = int(math.ceil(duration / sim.dt))
+    total_steps = math.ceil(duration / sim.dt)
     bar = _bar(progress, f"{name}: discharge", total=duration, unit="time units")
     if bar:
         bar.update(min(state.steps * sim.dt, duration))

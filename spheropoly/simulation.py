@@ -614,7 +614,7 @@ class Simulation:
         if (steps is None) == (until is None):
             raise ConfigError("run: give exactly one of steps= or until=")
         total = int(steps) if steps is not None else max(
-            0, int(math.ceil((float(until) - self.time) / self.dt - 1e-9)))
+            0, math.ceil((float(until) - self.time) / self.dt - 1e-9))
         bar = None
         if progress:
             from tqdm import tqdm

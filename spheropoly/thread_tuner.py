@@ -30,7 +30,7 @@ import time
 
 import numba
 
-__all__ = ["ThreadTuner", "CoreMonitor", "thread_candidates"]
+__all__ = ["CoreMonitor", "ThreadTuner", "thread_candidates"]
 
 
 def thread_candidates(most):
@@ -94,7 +94,7 @@ class CoreMonitor:
 
     def free(self):
         """Whole cores left for this process (at least 1)."""
-        return max(1, int(round(self.cores - self.others())))
+        return max(1, round(self.cores - self.others()))
 
     def __getstate__(self):  # a checkpoint keeps the settings, not a stale reading
         return {"window": self.window}

@@ -52,7 +52,7 @@ def test_a_sleeping_silo_ends_the_same_clog_earlier(tmp_path):
     """Up to the first permanent clog both campaigns are the same simulation (bitwise): the
     avalanche and the clog's start agree exactly; the sleeping one declares it
     rest_time − sleep_after earlier (to one check)."""
-    rules = dict(clogs=1, max_time=100.0, rest_time=1.0, no_exit_time=5.0)
+    rules = {"clogs": 1, "max_time": 100.0, "rest_time": 1.0, "no_exit_time": 5.0}
     awake = run_campaign(SILO, tmp_path / "awake", ClogRules(**rules))
     asleep = run_campaign(SILO, tmp_path / "asleep", ClogRules(**rules, sleep_after=0.3))
     a, b = _rows(tmp_path / "awake" / "avalanches.csv")[0], \
@@ -67,7 +67,7 @@ def test_a_sleeping_silo_ends_the_same_clog_earlier(tmp_path):
 def test_continuing_with_another_sleep_rule_is_refused_by_name(tmp_path):
     from spheropoly.errors import ConfigError
 
-    rules = dict(clogs=1, max_time=100.0, rest_time=1.0, no_exit_time=5.0)
+    rules = {"clogs": 1, "max_time": 100.0, "rest_time": 1.0, "no_exit_time": 5.0}
     run_campaign(SILO, tmp_path / "c", ClogRules(**rules))
     with pytest.raises(ConfigError, match=r"other clog rules \(sleep_after\)"):
         run_campaign(SILO, tmp_path / "c", ClogRules(**{**rules, "clogs": 2}, sleep_after=0.3),

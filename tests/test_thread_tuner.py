@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from spheropoly import ContactModel, Simulation
-from spheropoly.shapes import regular_polygon
 from spheropoly.errors import ConfigError
+from spheropoly.shapes import regular_polygon
 from spheropoly.thread_tuner import ThreadTuner, thread_candidates
 
 

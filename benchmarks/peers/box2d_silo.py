@@ -33,7 +33,6 @@ import time
 from contextlib import contextmanager
 
 import numpy as np
-
 from common import WORK, foreign_load
 
 G = 9.81
@@ -207,7 +206,7 @@ class Box2DSilo:
         self.bodies.append(body)
 
     def step(self, t):
-        k = max(1, int(round(t / self.dt)))
+        k = max(1, round(t / self.dt))
         for _ in range(k):
             self.world.Step(self.dt, self.vel_iters, self.pos_iters)
         self.time += k * self.dt
@@ -237,7 +236,7 @@ class Box2DSilo:
         start = self.time
         band = 4.0 + 2 * 0.5
         while len(self.bodies) < self.n:
-            pos, active = self._state()
+            pos, _ = self._state()
             slow = [b.position[1] for b in self.bodies
                     if math.hypot(*b.linearVelocity) < 0.3 * math.sqrt(G)]
             y_low = max(slow) + 0.5 if slow else 0.0
@@ -340,7 +339,7 @@ class Box2DSilo:
             avalanche, last_exit, rest_clock = 0, self.time, 0.0
         wall = time.perf_counter() - wall0
         return sizes, wall, {"discharge_time": self.time - t_open, "by": by,
-                             "steps": int(round((self.time - t_open) / self.dt))}
+                             "steps": round((self.time - t_open) / self.dt)}
 
 
 def run_box2d(n, clogs, seed, log=print, max_time=None):

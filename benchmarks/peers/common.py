@@ -41,7 +41,7 @@ def cpu_model():
 def nproc():
     """What `nproc` prints (the cores this process may use)."""
     try:
-        return int(subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip())
+        return int(subprocess.run(["nproc"], capture_output=True, text=True, check=False).stdout.strip())
     except (OSError, ValueError):
         return os.cpu_count()
 
@@ -58,7 +58,7 @@ def versions():
     lmp = find_lmp()
     out["lammps"] = None
     if lmp:
-        head = subprocess.run([lmp, "-h"], capture_output=True, text=True).stdout
+        head = subprocess.run([lmp, "-h"], capture_output=True, text=True, check=False).stdout
         m = re.search(r"LAMMPS \(([^)]+)\)|Simulator - ([^\n]+)", head)
         out["lammps"] = (m.group(1) or m.group(2)).strip() if m else "?"
     out["mpirun"] = find_mpirun()
@@ -269,19 +269,19 @@ def markdown(info, rows, notes):
         f"- command: `{info['command']}`",
         f"- date: {info['date']}",
         f"- nproc: {info['nproc']}; CPU: {info['cpu']}",
-        f"- versions: spheropoly {v.get('spheropoly')}, numba {v.get('numba')}, "
-        f"LAMMPS {v.get('lammps')}, Box2D {v.get('Box2D')}, Python {v.get('python')}",
+        (f"- versions: spheropoly {v.get('spheropoly')}, numba {v.get('numba')}, "
+        f"LAMMPS {v.get('lammps')}, Box2D {v.get('Box2D')}, Python {v.get('python')}"),
         "",
-        "Ratio = spheropoly speed / peer speed (> 1: spheropoly is faster); for the silo, speed "
+        ("Ratio = spheropoly speed / peer speed (> 1: spheropoly is faster); for the silo, speed "
         "= 1 / (wall seconds per clog). The peer's best configuration is the denominator of "
-        "the scene's headline ratio (rows marked **best**).",
+        "the scene's headline ratio (rows marked **best**)."),
         "",
-        "Others' load: cores kept busy by other processes during the measurement (from "
+        ("Others' load: cores kept busy by other processes during the measurement (from "
         "/proc/stat minus this benchmark's own CPU time); a figure well above 0 means the "
-        "run shared the machine and its numbers are pessimistic.",
+        "run shared the machine and its numbers are pessimistic."),
         "",
-        "| scene | engine | settings | particle-steps/s | wall s per clog | ratio | "
-        "others' load (cores) | command |",
+        ("| scene | engine | settings | particle-steps/s | wall s per clog | ratio | "
+        "others' load (cores) | command |"),
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:

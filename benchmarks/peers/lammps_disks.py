@@ -21,7 +21,6 @@ import math
 import time
 
 import numpy as np
-
 from common import WORK, LammpsTimeout, run_lammps, timed_spheropoly
 
 KN = 1e6

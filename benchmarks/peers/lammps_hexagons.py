@@ -22,7 +22,6 @@ tried (README.md, "LAMMPS skin").
 import math
 
 import numpy as np
-
 from common import WORK, run_lammps, timed_spheropoly
 
 KN = 1e6
@@ -212,10 +211,10 @@ def run_scene(steps, side=SIDE, threads=2, log=print, lammps=True, skins=(0.3, 0
     l0, l1 = th[0], th[-1]
     s0, s1 = sum(sph["ke0"]), sum(sph["ke1"])
     notes = [
-        f"hexagons, kinetic energy after {steps} steps / at the start (translation + rotation): "
+        (f"hexagons, kinetic energy after {steps} steps / at the start (translation + rotation): "
         f"spheropoly {s1 / s0:.4f} (rotation {sph['ke1'][1] / s0:.3f} of the start), LAMMPS "
         f"{l1['v_ekin'] / l0['v_ekin']:.4f} (rotation {(l1['v_ekin'] - l1['c_tra']) / l0['v_ekin']:.3f});"
-        f" start KE {s0:.6g} / {l0['v_ekin']:.6g}",
+        f" start KE {s0:.6g} / {l0['v_ekin']:.6g}"),
         "hexagons, LAMMPS skin tuning (1 rank, " + f"{tune} steps): " + ", ".join(
             f"{t['skin']} d → {t['particle_steps_per_second']:.3g}" for t in tuning)
         + " particle-steps/s",

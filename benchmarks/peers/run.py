@@ -24,8 +24,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import common  # noqa: E402
-from common import INSTALL_HINT  # noqa: E402
+import common
+from common import INSTALL_HINT
 
 SCENES = ("disks", "hexagons", "silo")
 DEFAULTS = {"steps": 20000, "clogs": 20, "disks": 2000, "hex_side": 32, "silo_grains": 1000}

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from ..errors import ConfigError
 
-__all__ = ["SCHEMA", "load_scene", "read_toml", "resolve_scene", "dump_scene"]
+__all__ = ["SCHEMA", "dump_scene", "load_scene", "read_toml", "resolve_scene"]
 
 _NUM = (int, float)
 
@@ -35,10 +35,10 @@ SCHEMA = {
     "model": {
         "normal": (str, "spring-dashpot", None, "spring-dashpot | spring"),
         "tangential": (str, "cundall-strack", None, "cundall-strack | coulomb | viscous | none"),
-        "kn": ((str, *_NUM), 5e5, "positive", "normal stiffness [force/length], or 'auto': "
-               "from the silo's static load and [overlap]"),
-        "overlap": (_NUM, None, "positive", "with kn = 'auto': the largest overlap wanted, "
-                    "as a fraction of the mean diameter (default 0.005)"),
+        "kn": ((str, *_NUM), 5e5, "positive", ("normal stiffness [force/length], or 'auto': "
+               "from the silo's static load and [overlap]")),
+        "overlap": (_NUM, None, "positive", ("with kn = 'auto': the largest overlap wanted, "
+                    "as a fraction of the mean diameter (default 0.005)")),
         "restitution": (_NUM, 0.5, "positive", "coefficient of restitution (spring-dashpot)"),
         "gamma_n": (_NUM, None, "nonnegative", "normal damping instead of restitution"),
         "kt": (_NUM, None, "positive", "tangential stiffness (default k_n for cundall-strack)"),
@@ -47,11 +47,11 @@ SCHEMA = {
     "wall_model": {},  # same keys as [model]; missing keys fall back to [model]
     "run": {
         "dt": ((str, *_NUM), "auto", None, "'auto' or the time step [time]"),
-        "dt_factor": (_NUM, None, "positive", "multiplies the automatic time step (≤ 2.2; "
-                      "default 1)"),
+        "dt_factor": (_NUM, None, "positive", ("multiplies the automatic time step (≤ 2.2; "
+                      "default 1)")),
         "duration": (_NUM, 10.0, "positive", "discharge time after the gate opens [time]"),
-        "save_every": (int, 500, "positive", "steps between saved frames (saving changes "
-                       "nothing else)"),
+        "save_every": (int, 500, "positive", ("steps between saved frames (saving changes "
+                       "nothing else)")),
         "checkpoint_every": (int, 20000, "positive",
                              "steps between checkpoints (checkpoint.pkl, for --resume)"),
         "seed": (int, 1, "nonnegative", "random seed (filling, sizes, shapes)"),
@@ -63,8 +63,8 @@ SCHEMA = {
         "tau": (_NUM, 1.0, "positive", "gap without exits that counts as a clog [time]"),
         "permanent_after": (_NUM, 5.0, "positive",
                             "no exit for this long = permanent clog, ends the run [time]"),
-        "check_every": (_NUM, 0.05, "positive", "how often exits are counted, grains "
-                        "recycled and the clog rules checked [time]"),
+        "check_every": (_NUM, 0.05, "positive", ("how often exits are counted, grains "
+                        "recycled and the clog rules checked [time]")),
     },
 }
 SCHEMA["wall_model"] = {k: (t, None, c, d) for k, (t, _, c, d) in SCHEMA["model"].items()}

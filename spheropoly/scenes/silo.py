@@ -31,7 +31,7 @@ from ..errors import ConfigError
 from ..model import ContactModel
 from ..simulation import Simulation
 
-__all__ = ["SiloGeometry", "GrainMix", "Silo", "auto_stiffness"]
+__all__ = ["GrainMix", "Silo", "SiloGeometry", "auto_stiffness"]
 
 
 @dataclass(frozen=True)

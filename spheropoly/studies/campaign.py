@@ -57,7 +57,7 @@ from ..io.scene_file import resolve_scene
 from ..io.trajectory import TrajectoryWriter
 from ..silo_job import build_silo, geometry_attrs
 
-__all__ = ["ClogRules", "run_campaign", "fixed_rules", "CHECKPOINT"]
+__all__ = ["CHECKPOINT", "ClogRules", "fixed_rules", "run_campaign"]
 
 #: File name of a campaign's checkpoint inside its folder.
 CHECKPOINT = "checkpoint.pkl"
