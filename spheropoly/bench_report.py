@@ -44,7 +44,7 @@ import numba
 import numpy as np
 
 from .analysis.clogging import pooled_flow_rate
-from .analysis.flow import steady_flow
+from .analysis.flow import periods_flow_rate
 from .errors import ConfigError, SimulationError, SpheropolyError
 from .io.run_dir import write_csv_atomic, write_text_atomic
 from .model import ContactModel
@@ -448,23 +448,6 @@ def _flow_silo(shape, count, model, dt_factor=1.0, width=12.0, outlet=6.0, seed=
     return Silo(geometry, mix, model, dt=dt, seed=seed, reinject=True)
 
 
-def _pooled_rate(periods):
-    """Steady flow rate [grains/time] of flowing periods (exit times): the first period's
-    start-up transient cut by MSER-5; one period — steady_flow with its batch-means error;
-    several — Σ(n − 1)/ΣT over them, with the ratio-estimator error."""
-    periods = [np.asarray(p, float) for p in periods if len(p)]
-    if not periods:
-        return float("nan"), float("nan")
-    first = steady_flow(periods[0])
-    if len(periods) == 1:
-        return first.rate, first.error
-    if math.isfinite(first.cut):
-        periods[0] = periods[0][periods[0] >= first.cut]
-    rate, err, _ = pooled_flow_rate([len(p) for p in periods],
-                                    [p[-1] - p[0] if len(p) > 1 else 0.0 for p in periods])
-    return rate, err
-
-
 def _disk_overlaps(sim):
     """Grain–grain overlaps δ [length] of the disk contacts now (δ = r_i + r_j − |x_i − x_j|)."""
     c = sim.contact_forces()
@@ -505,7 +488,8 @@ def run_flow(silo, duration, overlaps=False, check_every=0.05, no_exit_time=2.0)
             if len(delta):
                 worst = max(worst, float(delta.max()))
                 total, samples = total + float(delta.sum()), samples + len(delta)
-    q, err = _pooled_rate(periods)
+    flow = periods_flow_rate([p for p in periods if len(p)])
+    q, err = flow["rate"], flow["error"]
     out = {"Q": q, "Q_error": err, "exits": seen, "lifts": lifts, "dt": sim.dt,
            "kernel_seconds": sim.timings["kernel_seconds"] - mark[0],
            "particle_steps": sim.timings["particle_steps"] - mark[1],

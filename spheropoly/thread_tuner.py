@@ -46,12 +46,15 @@ def thread_candidates(most):
 class CoreMonitor:
     """Cores kept busy by *other* processes, from ``/proc/stat`` and this process's CPU time.
 
-    ``window``: wall seconds between readings. ``others()`` returns the latest estimate
-    [cores] (0.0 where ``/proc/stat`` is missing: then only the timings decide).
+    ``window``: wall seconds between readings (0: every call reads). ``children``: count the
+    CPU time of finished child processes as this process's (a benchmark that runs a peer
+    engine as a subprocess). ``others()`` returns the latest estimate [cores] (0.0 where
+    ``/proc/stat`` is missing, ``available`` False: then only the timings decide).
     """
 
-    def __init__(self, window=0.5):
+    def __init__(self, window=0.5, children=False):
         self.window = float(window)
+        self.children = bool(children)  # count finished child processes as this process
         self.cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
             else list(range(os.cpu_count() or 1))
         self.cores = len(self.cpus)
@@ -74,7 +77,11 @@ class CoreMonitor:
                 busy += sum(j) - j[3] - j[4]  # user … steal, without idle and iowait
         except (OSError, ValueError, IndexError, KeyError):
             return None
-        return time.perf_counter(), busy / self.tick, time.process_time()
+        mine = time.process_time()
+        if self.children:
+            t = os.times()
+            mine += t.children_user + t.children_system
+        return time.perf_counter(), busy / self.tick, mine
 
     def others(self):
         """Cores other processes kept busy over the last window [cores]."""
@@ -92,15 +99,19 @@ class CoreMonitor:
             self.estimate = max(0.0, (busy - mine) / wall)
         return self.estimate
 
+    @property
+    def available(self):
+        return self.last is not None
+
     def free(self):
         """Whole cores left for this process (at least 1)."""
         return max(1, round(self.cores - self.others()))
 
     def __getstate__(self):  # a checkpoint keeps the settings, not a stale reading
-        return {"window": self.window}
+        return {"window": self.window, "children": self.children}
 
     def __setstate__(self, state):
-        self.__init__(state["window"])
+        self.__init__(state["window"], state.get("children", False))
 
 
 class ThreadTuner:

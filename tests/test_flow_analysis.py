@@ -60,3 +60,23 @@ def test_beverloo_fit_recovers_its_parameters():
 def test_beverloo_fit_needs_enough_outlets():
     with pytest.raises(ValueError, match="need at least 4 outlets"):
         fit_beverloo([4, 5, 6], [1, 2, 3], [0.1] * 3, free_exponent=True)
+
+
+def test_periods_flow_rate_cuts_the_first_period_and_pools_the_rest():
+    from spheropoly.analysis.clogging import pooled_flow_rate
+    from spheropoly.analysis.flow import periods_flow_rate
+
+    rng = np.random.default_rng(7)
+    ramp = np.cumsum(np.linspace(2.0, 0.2, 30))  # a start-up: exits ever closer
+    first = np.concatenate([ramp, ramp[-1] + np.cumsum(rng.exponential(0.2, 300))])
+    one = periods_flow_rate([first])
+    alone = steady_flow(first)
+    assert (one["rate"], one["error"], one["cut"]) == (alone.rate, alone.error, alone.cut)
+    assert one["cut"] > ramp[5]  # the ramp is cut
+    second = 100.0 + np.cumsum(rng.exponential(0.2, 200))
+    both = periods_flow_rate([first, second])
+    kept = first[first >= alone.cut]
+    rate, err, used = pooled_flow_rate([len(kept), len(second)],
+                                       [kept[-1] - kept[0], second[-1] - second[0]])
+    assert (both["rate"], both["error"], both["periods"]) == (rate, err, used) and used == 2
+    assert both["rate"] == pytest.approx(5.0, rel=0.15)  # exits every 0.2 time units

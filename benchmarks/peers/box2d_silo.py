@@ -35,6 +35,9 @@ from contextlib import contextmanager
 import numpy as np
 from common import WORK, foreign_load
 
+from spheropoly.analysis.clogging import mean_avalanche
+from spheropoly.scenes.silo import free_spots
+
 G = 9.81
 UNIT = 1.0 / math.sqrt(G)  # √(d/g) in time units
 WIDTH = 20.0
@@ -77,10 +80,10 @@ def silo_scene(n, kn, seed, overlap=None, dt_factor=1.0):
 
 
 def summarize(sizes, seconds, clogs):
-    s = np.asarray(sizes, float)
-    err = float(s.std(ddof=1) / math.sqrt(len(s))) if len(s) > 1 else float("nan")
-    return {"clogs": int(clogs), "mean_avalanche": float(s.mean()) if len(s) else float("nan"),
-            "mean_avalanche_error": err, "avalanches": s.astype(int).tolist(),
+    """⟨s⟩ ± standard error (spheropoly.analysis.clogging.mean_avalanche) and wall time."""
+    mean, err, _ = mean_avalanche(sizes)
+    return {"clogs": int(clogs), "mean_avalanche": mean,
+            "mean_avalanche_error": err, "avalanches": [int(x) for x in sizes],
             "wall_seconds": seconds,
             "wall_seconds_per_clog": seconds / clogs if clogs else float("nan")}
 
@@ -178,24 +181,8 @@ class Box2DSilo:
         return pos, active
 
     def _free_spots(self, count, y_low, y_high, occupied, gap=0.05):
-        rad = 0.5 + gap
-        pts = list(occupied)
-        placed = []
-        for _ in range(count):
-            if y_high - rad <= y_low + rad:
-                break
-            ok = False
-            for _ in range(60):
-                x = self.rng.uniform(rad, WIDTH - rad)
-                y = self.rng.uniform(y_low + rad, y_high - rad)
-                if all((x - px) ** 2 + (y - py) ** 2 > (rad + pr) ** 2 for px, py, pr in pts):
-                    ok = True
-                    break
-            if not ok:
-                break
-            pts.append((x, y, rad))
-            placed.append((x, y))
-        return placed
+        # spheropoly's own placement rule (spheropoly.scenes.silo.free_spots), unit disks
+        return free_spots(self.rng, WIDTH, [0.5 + gap] * count, y_low, y_high, occupied)
 
     def _add(self, x, y):
         b2 = self.b2

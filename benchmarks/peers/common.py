@@ -20,6 +20,8 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from spheropoly.thread_tuner import CoreMonitor
+
 HERE = Path(__file__).resolve().parent
 WORK = HERE / "_work"  # data files, logs and campaign folders (not committed)
 
@@ -176,36 +178,18 @@ def run_lammps(script, tag, ranks=1, omp_threads=0, timeout=300):
 
 
 # ---- load of other processes -------------------------------------------------------------------
-def _busy_seconds():
-    """CPU seconds all cores spent busy since boot (/proc/stat), or None off Linux."""
-    try:
-        f = [float(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-    except OSError:
-        return None
-    idle = f[3] + (f[4] if len(f) > 4 else 0.0)
-    return (sum(f[:8]) - idle) / os.sysconf("SC_CLK_TCK")
-
-
-def _own_seconds():
-    import resource
-
-    s, c = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
-    return s.ru_utime + s.ru_stime + c.ru_utime + c.ru_stime
-
-
 @contextmanager
 def foreign_load():
-    """Measure how many cores other processes kept busy during the block (machine busy time
-    minus this process's and its finished children's CPU time, over the wall time): the
-    yielded dict gets "cores" at the end (None where /proc/stat is missing)."""
+    """Measure how many cores other processes kept busy during the block (spheropoly's
+    CoreMonitor: busy time of this process's cores minus its own and its finished children's
+    CPU time, over the wall time): the yielded dict gets "cores" at the end (None where
+    /proc/stat is missing)."""
     out = {}
-    b0, o0, t0 = _busy_seconds(), _own_seconds(), time.perf_counter()
+    monitor = CoreMonitor(window=0.0, children=True)
     try:
         yield out
     finally:
-        b1, o1, t1 = _busy_seconds(), _own_seconds(), time.perf_counter()
-        out["cores"] = (None if b0 is None or t1 <= t0
-                        else max(0.0, ((b1 - b0) - (o1 - o0)) / (t1 - t0)))
+        out["cores"] = monitor.others() if monitor.available else None
 
 
 # ---- spheropoly timing -----------------------------------------------------------------------

@@ -28,7 +28,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import optimize, stats
 
-__all__ = ["SteadyFlow", "steady_flow", "mser_truncation", "fit_beverloo"]
+from .clogging import pooled_flow_rate
+
+__all__ = ["SteadyFlow", "fit_beverloo", "mser_truncation", "periods_flow_rate", "steady_flow"]
 
 
 @dataclass(frozen=True)
@@ -80,6 +82,23 @@ def steady_flow(times, blocks=10, until=None):
     error = float(rates.std(ddof=1) / math.sqrt(len(rates)))
     return SteadyFlow(float(rate), error, len(kept), (float(kept[0]), float(kept[-1])),
                       float(kept[0]))
+
+
+def periods_flow_rate(periods):
+    """Steady flow rate of flowing periods (each a sorted array of exit times [time]) of one
+    discharge whose clogs were lifted: the first period's start-up transient is cut by MSER-5
+    (steady_flow); one period — its rate and batch-means error; several — Σ(n − 1)/ΣT over
+    them with the ratio-estimator error (analysis.clogging.pooled_flow_rate). Returns a dict:
+    rate [grains/time], error, cut [time] and, when pooled, periods (how many were used)."""
+    periods = [np.asarray(p, dtype=float) for p in periods]
+    first = steady_flow(periods[0]) if periods else steady_flow([])
+    if periods and np.isfinite(first.cut):
+        periods[0] = periods[0][periods[0] >= first.cut]
+    if len(periods) <= 1:
+        return {"rate": first.rate, "error": first.error, "cut": first.cut}
+    rate, err, used = pooled_flow_rate([len(t) for t in periods],
+                                       [t[-1] - t[0] if len(t) else 0.0 for t in periods])
+    return {"rate": rate, "error": err, "cut": first.cut, "periods": used}
 
 
 def fit_beverloo(outlets, rates, errors, diameter=1.0, free_exponent=False):

@@ -31,7 +31,7 @@ from ..errors import ConfigError
 from ..model import ContactModel
 from ..simulation import Simulation
 
-__all__ = ["GrainMix", "Silo", "SiloGeometry", "auto_stiffness"]
+__all__ = ["GrainMix", "Silo", "SiloGeometry", "auto_stiffness", "free_spots"]
 
 
 @dataclass(frozen=True)
@@ -186,6 +186,28 @@ def auto_stiffness(geometry, grains, gravity=9.81, overlap=0.005):
     return FORCE_CHAIN_FACTOR * pressure / overlap
 
 
+def free_spots(rng, width, radii, y_low, y_high, occupied):
+    """Random spots for circles of ``radii`` [length] in the band [y_low, y_high] of a box
+    ``width`` wide, each clear of the ``occupied`` circles (x, y, r) and of the spots before
+    it (60 tries each); returns the spots of the circles that found room, in order, stopping
+    at the first that did not."""
+    placed = []
+    pts = list(occupied)
+    for rad in radii:
+        if y_high - rad <= y_low + rad:
+            break
+        for _ in range(60):
+            x = rng.uniform(rad, width - rad)
+            y = rng.uniform(y_low + rad, y_high - rad)
+            if all((x - px) ** 2 + (y - py) ** 2 > (rad + pr) ** 2 for px, py, pr in pts):
+                break
+        else:
+            break
+        pts.append((x, y, rad))
+        placed.append((x, y))
+    return placed
+
+
 class Silo:
     """Build, fill and discharge one silo. See the module docstring for the procedure."""
 
@@ -230,24 +252,8 @@ class Silo:
         fit (bounding circles plus ``gap`` apart)."""
         g = self.geometry
         y_high = g.height if y_high is None else min(y_high, g.height)
-        placed = []
-        pts = list(occupied)
-        for shape in shapes:
-            rad = shape.bounding_radius + gap
-            if y_high - rad <= y_low + rad:
-                break
-            ok = False
-            for _ in range(60):
-                x = self.rng.uniform(rad, g.width - rad)
-                y = self.rng.uniform(y_low + rad, y_high - rad)
-                if all((x - px) ** 2 + (y - py) ** 2 > (rad + pr) ** 2 for px, py, pr in pts):
-                    ok = True
-                    break
-            if not ok:
-                break
-            pts.append((x, y, rad))
-            placed.append((x, y))
-        return placed
+        return free_spots(self.rng, g.width, [s.bounding_radius + gap for s in shapes],
+                          y_low, y_high, occupied)
 
     def _pile_top(self):
         """Top of the resting pile: highest slow grain centre + the largest reach [length]."""

@@ -25,8 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.clogging import pooled_flow_rate
-from ..analysis.flow import fit_beverloo, steady_flow
+from ..analysis.flow import fit_beverloo, periods_flow_rate
 from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..silo_job import build_silo, run_silo
@@ -72,22 +71,13 @@ def run_flow(scene, run_dir, rules):
 
 def _flow_with_restarts(scene, run_dir, rules):
     """A campaign that runs for ``duration`` whatever the clogs; the rate of its flowing
-    periods: the first cut by MSER-5; one period — its batch-means error; several — the rate
-    pooled over them, Σ(n − 1)/ΣT, with the ratio-estimator error."""
+    periods (analysis.flow.periods_flow_rate)."""
     summary = run_campaign(scene, run_dir, ClogRules(clogs=10 ** 9, max_time=rules.duration,
                                                      restart="local"), overwrite=True)
     lines = (Path(run_dir) / "exits.csv").read_text().splitlines()[1:]
     ex = np.loadtxt(lines, delimiter=",", ndmin=2) if lines else np.zeros((0, 3))
     periods = [ex[ex[:, 2] == a, 0] for a in np.unique(ex[:, 2])] if len(ex) else []
-    first = steady_flow(periods[0]) if periods else steady_flow([])
-    if periods and np.isfinite(first.cut):  # the start-up transient of the first period
-        periods[0] = periods[0][periods[0] >= first.cut]
-    if len(periods) <= 1:
-        q = {"rate": first.rate, "error": first.error, "cut": first.cut}
-    else:
-        rate, err, used = pooled_flow_rate([len(t) for t in periods],
-                                           [t[-1] - t[0] if len(t) else 0.0 for t in periods])
-        q = {"rate": rate, "error": err, "cut": first.cut, "periods": used}
+    q = periods_flow_rate(periods)
     silo = build_silo(summary["scene"])  # the same grains (nothing is simulated)
     mass = float(np.mean([sh.area for sh in silo.shapes])) * silo.grains.density
     return {"flow_rate": q, "exits": len(ex), "clogs": summary["clogs"],
