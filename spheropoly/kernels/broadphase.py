@@ -268,6 +268,14 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
     Returns the true (pairs, features) of grain i, written or not: a caller compares them
     with the room it gave. ``g_skin``: each grain's half-skin [length].
     """
+    # integer constants as int64 values, not literals: numba compiles a callee once per
+    # distinct argument type, and each literal (0, 1, KIND_WALL, …) is a type of its own — the
+    # four calls below compiled twelve copies of _add_features (cold compile +60 s)
+    side0 = np.int64(0)
+    side1 = np.int64(1)
+    two = np.int64(2)
+    grain_kind = np.int64(KIND_GRAIN)
+    wall_kind = np.int64(KIND_WALL)
     ncx = cell_head.shape[0]
     ncy = cell_head.shape[1]
     si = shape_of[i]
@@ -327,13 +335,13 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
         skin = hi + g_skin[j]  # this pair's gap
         cj = g_rot[j, 0] if s_cnt[sj] >= 3 else 1.0
         sn_j = g_rot[j, 1] if s_cnt[sj] >= 3 else 0.0
-        nf = _add_features(i, j, j, KIND_GRAIN, 0, gvoff[i], s_cnt[si], ri, gvoff[j],
+        nf = _add_features(i, j, j, grain_kind, side0, gvoff[i], s_cnt[si], ri, gvoff[j],
                            s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
                            bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, f_gap, nf, cap,
                            vbuf, ebuf, sj, cj, sn_j, grid_meta, grid_start, grid_cells,
                            grid_edges)
         if s_cnt[si] >= 2:  # vertices of j on edges of i
-            nf = _add_features(i, j, j, KIND_GRAIN, 1, gvoff[j], s_cnt[sj], s_rad[sj],
+            nf = _add_features(i, j, j, grain_kind, side1, gvoff[j], s_cnt[sj], s_rad[sj],
                                gvoff[i], s_cnt[si], ri, xi, yi, bi, pos[j, 0], pos[j, 1],
                                s_bound[sj], wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key,
                                f_gap, nf, cap, vbuf, ebuf, si, ci, sn_i, grid_meta, grid_start,
@@ -351,15 +359,16 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
             pair_j[pair_base + np_] = w
             pair_kind[pair_base + np_] = KIND_WALL
             f_start[pair_base + np_] = nf
-        nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 0, gvoff[i], s_cnt[si], ri, 0, 2,
-                           wall_r[w], 0.0, 0.0, 0.0, xi, yi, bi, wv, wall_a, wall_b, skin,
-                           f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, 0, 1.0, 0.0,
+        nf = _add_features(i, w, WALL_KEY + w, wall_kind, side0, gvoff[i], s_cnt[si], ri, side0,
+                           two, wall_r[w], 0.0, 0.0, 0.0, xi, yi, bi, wv, wall_a, wall_b, skin,
+                           f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, side0, 1.0, 0.0,
                            grid_meta, grid_start, grid_cells, grid_edges)
         if s_cnt[si] >= 2:  # wall end points on edges of i
             wx = 0.5 * (wall_a[w, 0] + wall_b[w, 0])
             wy = 0.5 * (wall_a[w, 1] + wall_b[w, 1])
             half = 0.5 * math.hypot(wall_b[w, 0] - wall_a[w, 0], wall_b[w, 1] - wall_a[w, 1])
-            nf = _add_features(i, w, WALL_KEY + w, KIND_WALL, 1, 0, 2, wall_r[w], gvoff[i],
+            nf = _add_features(i, w, WALL_KEY + w, wall_kind, side1, side0, two, wall_r[w],
+                               gvoff[i],
                                s_cnt[si], ri, xi, yi, bi, wx, wy, half, wv, wall_a, wall_b,
                                skin, f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, si, ci,
                                sn_i, grid_meta, grid_start, grid_cells, grid_edges)
@@ -437,6 +446,11 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
         g_count[4, i + 1] = g_count[4, i] + g_count[2, i] + g_count[2, i] // 4 + 2
         g_count[5, i + 1] = g_count[5, i] + g_count[3, i] + g_count[3, i] // 4 + 8
     staged = g_count[4, n] <= t_pi.shape[0] and g_count[5, n] <= t_side.shape[0]
+    # typed values, not literals, for _grain_lists: one compiled copy for all three calls
+    # (see the note in _grain_lists)
+    yes = np.bool_(True)
+    no = np.bool_(False)
+    zero = np.int64(0)
     for i in nb.prange(n):
         g_count[2, i] = 0
         g_count[3, i] = 0
@@ -445,7 +459,7 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
         t = nb.get_thread_id()
         if staged:
             np_i, nf_i = _grain_lists(
-                i, True, g_count[4, i], g_count[5, i], pos, g_rot, active, shape_of, gvoff, wv,
+                np.int64(i), yes, g_count[4, i], g_count[5, i], pos, g_rot, active, shape_of, gvoff, wv,
                 s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
                 cell_head, cell_next, g_skin, t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key,
                 t_gap, g_count[4, i + 1], g_count[5, i + 1], scratch[t, :maxv],
@@ -453,9 +467,9 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
                 grid_cells, grid_edges)
         else:
             np_i, nf_i = _grain_lists(
-                i, False, 0, 0, pos, g_rot, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
+                np.int64(i), no, zero, zero, pos, g_rot, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
                 wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, g_skin,
-                pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, 0, 0,
+                pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, zero, zero,
                 scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:],
                 grid_meta, grid_start, grid_cells, grid_edges)
         g_count[2, i] = np_i
@@ -499,7 +513,7 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
         else:
             t = nb.get_thread_id()
             _grain_lists(
-                i, True, g_count[0, i], g_count[1, i], pos, g_rot, active, shape_of, gvoff, wv,
+                np.int64(i), yes, g_count[0, i], g_count[1, i], pos, g_rot, active, shape_of, gvoff, wv,
                 s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
                 cell_head, cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
                 f_e, f_key, f_gap, max_pairs, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv],
