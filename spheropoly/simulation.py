@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from .errors import ConfigError, SimulationError
+from .kernels import first_call_lock
 from .kernels import integrate as K
 from .kernels.broadphase import build_edge_grids
 from .kernels.contact import CORE_CROSSING, KIND_WALL
@@ -22,6 +23,8 @@ from .thread_tuner import ThreadTuner
 
 __all__ = ["Simulation"]
 
+# set once this process has made a kernel call (see Simulation._call)
+_CALLED = []
 INTEGRATORS = {"verlet": K.VERLET, "gear5": K.GEAR5, "euler": K.EULER}
 
 
@@ -460,7 +463,15 @@ class Simulation:
         # one recomputation on two threads costs ~17 ms, more than a thousand steps
         before = self.tuner.use()
         try:
-            return self._kernel(steps, compute_only, resume)
+            if _CALLED:
+                return self._kernel(steps, compute_only, resume)
+            # this process's first kernel call compiles the kernels or loads them from the
+            # cache: processes starting together take turns, so one compiles and the others
+            # load its result (kernels/__init__.py)
+            with first_call_lock():
+                result = self._kernel(steps, compute_only, resume)
+            _CALLED.append(True)
+            return result
         finally:
             if numba.get_num_threads() != before:
                 numba.set_num_threads(before)

@@ -45,10 +45,18 @@ def test_no_module_imports_upward():
 
 
 def test_kernels_use_only_numba_and_numpy():
+    # the package file also keeps numba's compile cache in order (a locator, a file lock)
+    cache_helpers = {"contextlib", "fcntl", "hashlib", "os", "pathlib", "tempfile"}
     for path in (PACKAGE / "kernels").glob("*.py"):
+        allowed = {"numba", "numpy", "math"} | (cache_helpers if path.name == "__init__.py"
+                                                else set())
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
-                for alias in node.names:
-                    assert alias.name.split(".")[0] in {"numba", "numpy", "math", "hashlib",
-                                                        "pathlib"}, (path, alias.name)
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:  # from x import …
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                assert name.split(".")[0] in allowed, (path.name, node.lineno, name)

@@ -26,6 +26,7 @@ import numba as nb
 import numpy as np
 
 from .contact import KIND_GRAIN, KIND_WALL
+from .options import HOT
 
 OK = 0
 OVERFLOW_PAIRS = 1
@@ -82,7 +83,7 @@ def _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b):
     return wv[owner_off + v, 0], wv[owner_off + v, 1]
 
 
-@nb.njit(cache=True)
+@nb.njit(**HOT)
 def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off, other_n, other_r,
                   other_x, other_y, other_reach, owner_x, owner_y, owner_reach, wv, wall_a,
                   wall_b, skin, f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, other_s,
@@ -255,7 +256,7 @@ def _segments_meet_box(a, b, lo, hi):
     return ok & (t0 <= t1)
 
 
-@nb.njit(cache=True)
+@nb.njit(**HOT)
 def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvoff, wv, s_cnt,
                  s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
                  cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
@@ -413,7 +414,9 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
     h_lo = 0.5 * skin_rule[0]
     h_hi = 0.5 * skin_rule[1]
     horizon = skin_rule[2]
-    for i in nb.prange(n):
+    # the light per-grain loops here are serial: a parallel loop costs a thread wake-up and
+    # seconds of compiling, more than a few µs per rebuild of serial work
+    for i in range(n):
         # a grain that may travel far before the next build gets a gap to match: the
         # rebuild interval is then set by the horizon, not by the fastest grain of the scene
         s = shape_of[i]
@@ -536,8 +539,8 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
                 keep = a < a_end and old_key[a] == key and f_gap[f] <= 0.0
                 f_spring[f, 0] = old_spring[a, 0] if keep else 0.0
                 f_spring[f, 1] = old_spring[a, 1] if keep else 0.0
-    else:
-        for f in nb.prange(nf):
+    else:  # rare: the lists were reallocated or grains added
+        for f in range(nf):
             key = f_key[f]
             lo = 0
             hi = n_old
@@ -568,7 +571,7 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
         if pair_kind[p] == KIND_GRAIN:
             g_plist[fill[pair_j[p]]] = -p - 1
             fill[pair_j[p]] += 1
-    for g in nb.prange(n):
+    for g in range(n):
         pos_ref[g, 0] = pos[g, 0]
         pos_ref[g, 1] = pos[g, 1]
         ang_ref[g] = ang[g]

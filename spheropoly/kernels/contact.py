@@ -31,9 +31,11 @@ Everything here is numba, on flat arrays; nothing raises.
 import math
 
 import numba as nb
+import numpy as np
 
 from .laws import (damping_coefficient, dissipated_energy, normal_force_damped, stored_energy,
                  tangential_force)
+from .options import HOT
 
 KIND_GRAIN = 0
 KIND_WALL = 1
@@ -41,7 +43,7 @@ KIND_WALL = 1
 CORE_CROSSING = 1e300
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**HOT)
 def _faces_from_start(vx, vy, qx, qy, px, py):
     """1 if P projects beyond V onto the core edge V → Q that starts at vertex V, else 0.
 
@@ -51,14 +53,14 @@ def _faces_from_start(vx, vy, qx, qy, px, py):
     return 1 if (px - vx) * (qx - vx) + (py - vy) * (qy - vy) > 0.0 else 0
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**HOT)
 def _faces_from_end(ax, ay, vx, vy, inv_len2, px, py):
     """1 if P projects before V onto the core edge A → V that ends at vertex V, else 0: the
     interior test's own t = ((P − A)·(V − A))/|V − A|² < 1, computed as it computes it."""
     return 1 if ((px - ax) * (vx - ax) + (py - ay) * (vy - ay)) * inv_len2 < 1.0 else 0
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**HOT)
 def _open_edges(wv, off, n, eoff, e_inv2, v, px, py, wx, wy):
     """How many core edges at vertex v (point P) of a grain face W: W's projection on them is
     not P (0, 1 or 2: a disk has no edge, a pill one — vertex 0 → 1 —, a polygon two) [-]."""
@@ -75,7 +77,7 @@ def _open_edges(wv, off, n, eoff, e_inv2, v, px, py, wx, wy):
                               wx, wy))
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**HOT)
 def _segments_cross(ax, ay, bx, by, cx, cy, dx, dy):
     """True if the segments AB and CD cross properly (each separates the other's ends)."""
     d1 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
@@ -85,7 +87,7 @@ def _segments_cross(ax, ay, bx, by, cx, cy, dx, dy):
     return d1 * d2 < 0.0 and d3 * d4 < 0.0
 
 
-@nb.njit(cache=True)
+@nb.njit(**HOT)
 def _inside_core(wv, off, n, px, py):
     """True if P lies inside the core polygon (n ≥ 3 vertices from ``off``): crossing number.
     Called only when P is on the inner side of an edge it touches (rare), so O(n) is fine."""
@@ -103,7 +105,7 @@ def _inside_core(wv, off, n, px, py):
     return inside
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**HOT)
 def _owner_edge_crosses(wv, off, n, v, px, py, ax, ay, bx, by):
     """True if a core edge of a grain at its vertex v (point P) crosses the segment AB."""
     if n == 1:
@@ -117,7 +119,7 @@ def _owner_edge_crosses(wv, off, n, v, px, py, ax, ay, bx, by):
             or _segments_cross(px, py, wv[prv, 0], wv[prv, 1], ax, ay, bx, by))
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**HOT)
 def _edge_projection(wv, off, n, e, inv_len2, px, py):
     """Core edge e of a body (its vertices from ``off`` in ``wv``, ``n`` of them): A, B,
     E = B − A, and the parameter t of P's projection on the edge's line, unclamped
@@ -133,7 +135,7 @@ def _edge_projection(wv, off, n, e, inv_len2, px, py):
     return ax, ay, bx, by, ex, ey, ((px - ax) * ex + (py - ay) * ey) * inv_len2
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**HOT)
 def _normal_pair(px, py, wx, wy, dist, delta, r_w, xo, yo, vxo, vyo, wo, xt, yt, vxt, vyt,
                  wt, gamma, normal_id, law, dt):
     """Normal force (no friction) of a vertex–vertex overlap between P (owner) and W.
@@ -153,7 +155,7 @@ def _normal_pair(px, py, wx, wy, dist, delta, r_w, xo, yo, vxo, vyo, wo, xt, yt,
     return fn * nx, fn * ny, rx, ry, lost, 0.5 * law[0] * delta * delta
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(**HOT)
 def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vyt, wt,
              gamma, spring, normal_id, tangential_id, law, dt):
     """Force of one overlapping vertex–feature pair.
@@ -194,7 +196,7 @@ def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vy
     return fx, fy, rx, ry, spring, lost, energy, delta
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(inline="always", **HOT)
 def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, normal_id,
                tangential_id, dt, max_overlap_fraction, out):
     """Disk–disk pair ``p`` (one centre–centre feature ``f``) into ``out[p]``.
@@ -252,11 +254,11 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, norma
     out[p, 7] = 1.0
 
 
-@nb.njit(cache=True, inline="always")
-def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, f_spring,
+@nb.njit(**HOT)
+def pair_forces(p0, p1, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, f_spring,
                 pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
                 e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
-    """Sum the contact forces of pair ``p`` into ``out[p]``.
+    """Sum the contact forces of each pair p of ``p0`` … ``p1`` − 1 into ``out[p]``.
 
     ``out[p]`` = (F_x on i, F_y on i, torque on i, torque on j, energy dissipated this step,
     stored energy, worst δ / allowed δ — or CORE_CROSSING if the cores cross —, number of
@@ -275,277 +277,305 @@ def pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, 
     gap exceeds them is still apart: it is skipped without touching its geometry (its spring
     was zeroed at the build). In a settled pile that is most features.
     """
-    i = pair_i[p]
-    j = pair_j[p]
-    kind = pair_kind[p]
     dt = consts[0]
     max_overlap_fraction = consts[1]
-    if kind == KIND_GRAIN and s_cnt[shape_of[i]] == 1 and s_cnt[shape_of[j]] == 1:
-        _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, inv_mass, s_rad[shape_of[i]],
-                   s_rad[shape_of[j]], law_gg, normal_id, tangential_id, dt,
-                   max_overlap_fraction, out)
-        return
-    # a pair whose listed features are all still apart (most pairs of a settled pile that are
-    # not in contact) leaves before its bodies are loaded
-    if kind == KIND_GRAIN:
-        budget = g_disp[i] + g_disp[j] + consts[2]
-    else:
-        budget = g_disp[i] + consts[2]  # a wall does not move
-    f_first = f_start[p]
-    f_end = f_start[p + 1]
-    while f_first < f_end and f_gap[f_first] > budget:
-        f_first += 1
-    if f_first == f_end:
-        for k in range(8):
-            out[p, k] = 0.0
-        return
-    xi = pos[i, 0]
-    yi = pos[i, 1]
-    vxi = vel[i, 0]
-    vyi = vel[i, 1]
-    wi = omg[i]
-    si = shape_of[i]
-    ni = s_cnt[si]
-    ri = s_rad[si]
-    offi = gvoff[i]
-    if kind == KIND_GRAIN:
-        xj = pos[j, 0]
-        yj = pos[j, 1]
-        vxj = vel[j, 0]
-        vyj = vel[j, 1]
-        wj = omg[j]
-        sj = shape_of[j]
-        nj = s_cnt[sj]
-        rj = s_rad[sj]
-        offj = gvoff[j]
-        eoffj = s_off[sj]
-        inv_m = inv_mass[i] + inv_mass[j]
-        law = law_gg
-    else:
-        xj = 0.0
-        yj = 0.0
-        vxj = 0.0
-        vyj = 0.0
-        wj = 0.0
-        nj = 2
-        rj = walls[j, 4]
-        offj = 0
-        eoffj = 0
-        inv_m = inv_mass[i]
-        law = law_gw
-    small = min(ri, rj) if rj > 0.0 else ri
-    allowed = max_overlap_fraction * small
-    fxi = 0.0
-    fyi = 0.0
-    ti = 0.0
-    tj = 0.0
-    lost = 0.0
-    energy = 0.0
-    worst = 0.0
-    active = 0
-    gamma = -1.0
-    # two polygons (or pills): every feature is a vertex against a core edge, so the
-    # distance test can run first, branch-free (selects, a clamp); only the few features
-    # within reach go on to the exact closest point and the counting rule below
-    lean = kind == KIND_GRAIN and ni >= 2 and nj >= 2
-    eoffi = s_off[si]
-    reach2 = (ri + rj) * (ri + rj)
-    crossed = False
-    for f in range(f_first, f_end):
-        if f_gap[f] > budget:  # still apart: no geometry needed
+    for p in range(p0, p1):
+        i = pair_i[p]
+        j = pair_j[p]
+        kind = pair_kind[p]
+        if kind == KIND_GRAIN and s_cnt[shape_of[i]] == 1 and s_cnt[shape_of[j]] == 1:
+            _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, inv_mass, s_rad[shape_of[i]],
+                       s_rad[shape_of[j]], law_gg, normal_id, tangential_id, dt,
+                       max_overlap_fraction, out)
             continue
-        side = f_side[f]
-        v = f_v[f]
-        e = f_e[f]
-        s0 = side == 0
-        n_o = nj if s0 else ni  # vertices of the body that owns feature e
-        # owner point P (a vertex) and the other body's edge A → B (or disk centre)
-        if lean:
-            own = offi if s0 else offj
-            oth = offj if s0 else offi
-            px = wv[own + v, 0]
-            py = wv[own + v, 1]
-            ax, ay, bx, by, ex, ey, t = _edge_projection(
-                wv, oth, n_o, e, e_inv2[(eoffj if s0 else eoffi) + e], px, py)
-            tc = min(1.0, max(0.0, t))
-            dx = px - ax - tc * ex
-            dy = py - ay - tc * ey
-            if dx * dx + dy * dy >= reach2:  # the segment is out of reach, so are its ends
-                f_spring[f, 0] = 0.0
-                f_spring[f, 1] = 0.0
-                continue
+        # a pair whose listed features are all still apart (most pairs of a settled pile that are
+        # not in contact) leaves before its bodies are loaded
+        if kind == KIND_GRAIN:
+            budget = g_disp[i] + g_disp[j] + consts[2]
         else:
-            if s0:
-                px = wv[offi + v, 0]
-                py = wv[offi + v, 1]
-            elif kind == KIND_GRAIN:
-                px = wv[offj + v, 0]
-                py = wv[offj + v, 1]
-            else:
-                px = walls[j, 0] if v == 0 else walls[j, 2]
-                py = walls[j, 1] if v == 0 else walls[j, 3]
-            if e < 0:  # the other body is a disk: its centre
-                if not s0:  # (P, centre) is a vertex pair, hosted once: from side 0
-                    f_spring[f, 0] = 0.0
-                    f_spring[f, 1] = 0.0
-                    continue
-                ax = xj
-                ay = yj
-                if (px - ax) * (px - ax) + (py - ay) * (py - ay) >= reach2:
-                    f_spring[f, 0] = 0.0
-                    f_spring[f, 1] = 0.0
-                    continue
-                bx = ax
-                by = ay
-                ex = 0.0
-                ey = 0.0
-                t = 0.0
-            else:
-                if s0 and kind == KIND_WALL:
-                    ax = walls[j, 0]
-                    ay = walls[j, 1]
-                    bx = walls[j, 2]
-                    by = walls[j, 3]
-                    ex = bx - ax
-                    ey = by - ay
-                    t = ((px - ax) * ex + (py - ay) * ey) * (1.0 / (ex * ex + ey * ey))
-                else:
-                    ax, ay, bx, by, ex, ey, t = _edge_projection(
-                        wv, offj if s0 else offi, n_o, e,
-                        e_inv2[(eoffj if s0 else eoffi) + e], px, py)
+            budget = g_disp[i] + consts[2]  # a wall does not move
+        f_first = f_start[p]
+        f_end = f_start[p + 1]
+        while f_first < f_end and f_gap[f_first] > budget:
+            f_first += 1
+        if f_first == f_end:
+            for k in range(8):
+                out[p, k] = 0.0
+            continue
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        vxi = vel[i, 0]
+        vyi = vel[i, 1]
+        wi = omg[i]
+        si = shape_of[i]
+        ni = s_cnt[si]
+        ri = s_rad[si]
+        offi = gvoff[i]
+        if kind == KIND_GRAIN:
+            xj = pos[j, 0]
+            yj = pos[j, 1]
+            vxj = vel[j, 0]
+            vyj = vel[j, 1]
+            wj = omg[j]
+            sj = shape_of[j]
+            nj = s_cnt[sj]
+            rj = s_rad[sj]
+            offj = gvoff[j]
+            eoffj = s_off[sj]
+            inv_m = inv_mass[i] + inv_mass[j]
+            law = law_gg
+        else:
+            xj = 0.0
+            yj = 0.0
+            vxj = 0.0
+            vyj = 0.0
+            wj = 0.0
+            nj = 2
+            rj = walls[j, 4]
+            offj = 0
+            eoffj = 0
+            inv_m = inv_mass[i]
+            law = law_gw
+        small = min(ri, rj) if rj > 0.0 else ri
+        allowed = max_overlap_fraction * small
+        fxi = 0.0
+        fyi = 0.0
+        ti = 0.0
+        tj = 0.0
+        lost = 0.0
+        energy = 0.0
+        worst = 0.0
+        active = 0
+        gamma = -1.0
+        # two polygons (or pills): every feature is a vertex against a core edge, so the
+        # distance test can run first, branch-free (selects, a clamp); only the few features
+        # within reach go on to the exact closest point and the counting rule below
+        lean = kind == KIND_GRAIN and ni >= 2 and nj >= 2
+        eoffi = s_off[si]
+        reach2 = (ri + rj) * (ri + rj)
+        crossed = False
+        for f in range(f_first, f_end):
+            if f_gap[f] > budget:  # still apart: no geometry needed
+                continue
+            side = f_side[f]
+            v = f_v[f]
+            e = f_e[f]
+            s0 = side == 0
+            n_o = nj if s0 else ni  # vertices of the body that owns feature e
+            # owner point P (a vertex) and the other body's edge A → B (or disk centre)
+            if lean:
+                own = offi if s0 else offj
+                oth = offj if s0 else offi
+                px = wv[own + v, 0]
+                py = wv[own + v, 1]
+                ax, ay, bx, by, ex, ey, t = _edge_projection(
+                    wv, oth, n_o, e, e_inv2[(eoffj if s0 else eoffi) + e], px, py)
                 tc = min(1.0, max(0.0, t))
                 dx = px - ax - tc * ex
                 dy = py - ay - tc * ey
-                if dx * dx + dy * dy >= reach2:
+                if dx * dx + dy * dy >= reach2:  # the segment is out of reach, so are its ends
                     f_spring[f, 0] = 0.0
                     f_spring[f, 1] = 0.0
                     continue
-        if gamma < 0.0:  # the pair's damping, once, at its first contact
-            gamma = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
-        spring_used = False
-        if e >= 0 and 0.0 < t < 1.0:
-            # P inside the edge's slab: always one contact (a vertex in a notch touching two
-            # edges gets two). The owner's and the other's state by selects: one inlined copy
-            # of the contact law, not one per side.
-            fx, fy, rx, ry, spring, pw, en, delta = _contact(
-                px, py, ax + t * ex, ay + t * ey, ri if s0 else rj, rj if s0 else ri,
-                xi if s0 else xj, yi if s0 else yj, vxi if s0 else vxj, vyi if s0 else vyj,
-                wi if s0 else wj, xj if s0 else xi, yj if s0 else yi, vxj if s0 else vxi,
-                vyj if s0 else vyi, wj if s0 else wi, gamma, f_spring[f, 0], normal_id,
-                tangential_id, law, dt)
-            if not s0:
-                fx = -fx  # force on i
-                fy = -fy
-            f_spring[f, 0] = spring
-            spring_used = True
-            if delta > 0.0:
-                active += 1
-                fxi += fx
-                fyi += fy
-                ti += (rx - xi) * fy - (ry - yi) * fx
-                tj -= (rx - xj) * fy - (ry - yj) * fx
-                lost += pw
-                energy += en
-                if delta > worst:
-                    worst = delta
-            # core crossing: P inside the other's core polygon (tested only when P is on the
-            # inner side of this edge: CCW cores have their inside on the left), or a core
-            # edge at P crossing a pill's or a wall's core segment
-            if n_o >= 3:  # (a wall counts as 2 vertices)
-                if ex * (py - ay) - ey * (px - ax) > 0.0 and _inside_core(
-                        wv, offj if s0 else offi, n_o, px, py):
-                    crossed = True
-            elif s0:
-                crossed = crossed or _owner_edge_crosses(wv, offi, ni, v, px, py, ax, ay, bx,
-                                                         by)
-            elif kind == KIND_GRAIN:
-                crossed = crossed or _owner_edge_crosses(wv, offj, nj, v, px, py, ax, ay, bx,
-                                                         by)
-            else:  # a wall end against a pill's core
-                crossed = crossed or _segments_cross(walls[j, 0], walls[j, 1], walls[j, 2],
-                                                     walls[j, 3], ax, ay, bx, by)
-        if s0:
-            # vertex pairs (P, W), W a vertex of the other body, each hosted by one feature:
-            # a polygon's W at the edge that starts there, a pill's or wall's two ends at its
-            # one edge, a disk's centre at its one feature. Weight [m₀ = 0] + m₀ − m, with m
-            # the number of core edges at P or at W that face the other vertex now and m₀ the
-            # same when the pair came within reach (kept in the feature's second column, 3
-            # bits per end: 0 = apart, else m₀ + 1). Between entry and exit the potential is
-            # Σ U_vertex–edge − c·U_vertex–vertex with c constant, hence continuous; at entry
-            # the pair counts once if the vertices face each other, else not at all
-            # (docs/contact-model.md).
-            n_w = 1 if (e < 0 or (kind == KIND_GRAIN and nj >= 3)) else 2
-            codes = int(f_spring[f, 1])
-            new_codes = 0
-            for end in range(n_w):
-                wx = ax if end == 0 else bx
-                wy = ay if end == 0 else by
-                dvx = px - wx
-                dvy = py - wy
-                dvv2 = dvx * dvx + dvy * dvy
-                if dvv2 >= reach2:  # the usual case: the vertices are apart
-                    continue
-                m = _open_edges(wv, offi, ni, eoffi, e_inv2, v, px, py, wx, wy)
-                if e >= 0:
-                    if n_w == 2:  # a pill's or a wall's one edge A → B
-                        if end == 0:
-                            m += _faces_from_start(ax, ay, bx, by, px, py)
-                        else:
-                            inv = (e_inv2[eoffj + e] if kind == KIND_GRAIN
-                                   else 1.0 / (ex * ex + ey * ey))
-                            m += _faces_from_end(ax, ay, bx, by, inv, px, py)
-                    else:  # a polygon's vertex e: edges to its next (B) and from the previous
-                        ep = e - 1 if e > 0 else nj - 1
-                        m += (_faces_from_start(ax, ay, bx, by, px, py)
-                              + _faces_from_end(wv[offj + ep, 0], wv[offj + ep, 1], ax, ay,
-                                                e_inv2[eoffj + ep], px, py))
-                code = (codes >> (3 * end)) & 7
-                if code == 0:  # the pair comes within reach now
-                    code = m + 1
-                new_codes |= code << (3 * end)
-                m0 = code - 1
-                weight = (1 if m0 == 0 else 0) + m0 - m
-                if weight > 0:  # a vertex–vertex contact with friction (this slot's spring)
-                    fx, fy, rx, ry, spring, pw, en, delta = _contact(
-                        px, py, wx, wy, ri, rj, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj, wj,
-                        gamma, f_spring[f, 0], normal_id, tangential_id, law, dt)
-                    f_spring[f, 0] = spring
-                    spring_used = True
-                    if delta > 0.0:
-                        active += 1
+            else:
+                if s0:
+                    px = wv[offi + v, 0]
+                    py = wv[offi + v, 1]
+                elif kind == KIND_GRAIN:
+                    px = wv[offj + v, 0]
+                    py = wv[offj + v, 1]
+                else:
+                    px = walls[j, 0] if v == 0 else walls[j, 2]
+                    py = walls[j, 1] if v == 0 else walls[j, 3]
+                if e < 0:  # the other body is a disk: its centre
+                    if not s0:  # (P, centre) is a vertex pair, hosted once: from side 0
+                        f_spring[f, 0] = 0.0
+                        f_spring[f, 1] = 0.0
+                        continue
+                    ax = xj
+                    ay = yj
+                    if (px - ax) * (px - ax) + (py - ay) * (py - ay) >= reach2:
+                        f_spring[f, 0] = 0.0
+                        f_spring[f, 1] = 0.0
+                        continue
+                    bx = ax
+                    by = ay
+                    ex = 0.0
+                    ey = 0.0
+                    t = 0.0
+                else:
+                    if s0 and kind == KIND_WALL:
+                        ax = walls[j, 0]
+                        ay = walls[j, 1]
+                        bx = walls[j, 2]
+                        by = walls[j, 3]
+                        ex = bx - ax
+                        ey = by - ay
+                        t = ((px - ax) * ex + (py - ay) * ey) * (1.0 / (ex * ex + ey * ey))
+                    else:
+                        ax, ay, bx, by, ex, ey, t = _edge_projection(
+                            wv, offj if s0 else offi, n_o, e,
+                            e_inv2[(eoffj if s0 else eoffi) + e], px, py)
+                    tc = min(1.0, max(0.0, t))
+                    dx = px - ax - tc * ex
+                    dy = py - ay - tc * ey
+                    if dx * dx + dy * dy >= reach2:
+                        f_spring[f, 0] = 0.0
+                        f_spring[f, 1] = 0.0
+                        continue
+            if gamma < 0.0:  # the pair's damping, once, at its first contact
+                gamma = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
+            spring_used = False
+            if e >= 0 and 0.0 < t < 1.0:
+                # P inside the edge's slab: always one contact (a vertex in a notch touching two
+                # edges gets two). The owner's and the other's state by selects: one inlined copy
+                # of the contact law, not one per side.
+                fx, fy, rx, ry, spring, pw, en, delta = _contact(
+                    px, py, ax + t * ex, ay + t * ey, ri if s0 else rj, rj if s0 else ri,
+                    xi if s0 else xj, yi if s0 else yj, vxi if s0 else vxj, vyi if s0 else vyj,
+                    wi if s0 else wj, xj if s0 else xi, yj if s0 else yi, vxj if s0 else vxi,
+                    vyj if s0 else vyi, wj if s0 else wi, gamma, f_spring[f, 0], normal_id,
+                    tangential_id, law, dt)
+                if not s0:
+                    fx = -fx  # force on i
+                    fy = -fy
+                f_spring[f, 0] = spring
+                spring_used = True
+                if delta > 0.0:
+                    active += 1
+                    fxi += fx
+                    fyi += fy
+                    ti += (rx - xi) * fy - (ry - yi) * fx
+                    tj -= (rx - xj) * fy - (ry - yj) * fx
+                    lost += pw
+                    energy += en
+                    if delta > worst:
+                        worst = delta
+                # core crossing: P inside the other's core polygon (tested only when P is on the
+                # inner side of this edge: CCW cores have their inside on the left), or a core
+                # edge at P crossing a pill's or a wall's core segment
+                if n_o >= 3:  # (a wall counts as 2 vertices)
+                    if ex * (py - ay) - ey * (px - ax) > 0.0 and _inside_core(
+                            wv, offj if s0 else offi, n_o, px, py):
+                        crossed = True
+                elif s0:
+                    crossed = crossed or _owner_edge_crosses(wv, offi, ni, v, px, py, ax, ay, bx,
+                                                             by)
+                elif kind == KIND_GRAIN:
+                    crossed = crossed or _owner_edge_crosses(wv, offj, nj, v, px, py, ax, ay, bx,
+                                                             by)
+                else:  # a wall end against a pill's core
+                    crossed = crossed or _segments_cross(walls[j, 0], walls[j, 1], walls[j, 2],
+                                                         walls[j, 3], ax, ay, bx, by)
+            if s0:
+                # vertex pairs (P, W), W a vertex of the other body, each hosted by one feature:
+                # a polygon's W at the edge that starts there, a pill's or wall's two ends at its
+                # one edge, a disk's centre at its one feature. Weight [m₀ = 0] + m₀ − m, with m
+                # the number of core edges at P or at W that face the other vertex now and m₀ the
+                # same when the pair came within reach (kept in the feature's second column, 3
+                # bits per end: 0 = apart, else m₀ + 1). Between entry and exit the potential is
+                # Σ U_vertex–edge − c·U_vertex–vertex with c constant, hence continuous; at entry
+                # the pair counts once if the vertices face each other, else not at all
+                # (docs/contact-model.md).
+                n_w = 1 if (e < 0 or (kind == KIND_GRAIN and nj >= 3)) else 2
+                codes = int(f_spring[f, 1])
+                new_codes = 0
+                for end in range(n_w):
+                    wx = ax if end == 0 else bx
+                    wy = ay if end == 0 else by
+                    dvx = px - wx
+                    dvy = py - wy
+                    dvv2 = dvx * dvx + dvy * dvy
+                    if dvv2 >= reach2:  # the usual case: the vertices are apart
+                        continue
+                    m = _open_edges(wv, offi, ni, eoffi, e_inv2, v, px, py, wx, wy)
+                    if e >= 0:
+                        if n_w == 2:  # a pill's or a wall's one edge A → B
+                            if end == 0:
+                                m += _faces_from_start(ax, ay, bx, by, px, py)
+                            else:
+                                inv = (e_inv2[eoffj + e] if kind == KIND_GRAIN
+                                       else 1.0 / (ex * ex + ey * ey))
+                                m += _faces_from_end(ax, ay, bx, by, inv, px, py)
+                        else:  # a polygon's vertex e: edges to its next (B) and from the previous
+                            ep = e - 1 if e > 0 else nj - 1
+                            m += (_faces_from_start(ax, ay, bx, by, px, py)
+                                  + _faces_from_end(wv[offj + ep, 0], wv[offj + ep, 1], ax, ay,
+                                                    e_inv2[eoffj + ep], px, py))
+                    code = (codes >> (3 * end)) & 7
+                    if code == 0:  # the pair comes within reach now
+                        code = m + 1
+                    new_codes |= code << (3 * end)
+                    m0 = code - 1
+                    weight = (1 if m0 == 0 else 0) + m0 - m
+                    if weight > 0:  # a vertex–vertex contact with friction (this slot's spring)
+                        fx, fy, rx, ry, spring, pw, en, delta = _contact(
+                            px, py, wx, wy, ri, rj, xi, yi, vxi, vyi, wi, xj, yj, vxj, vyj, wj,
+                            gamma, f_spring[f, 0], normal_id, tangential_id, law, dt)
+                        f_spring[f, 0] = spring
+                        spring_used = True
+                        if delta > 0.0:
+                            active += 1
+                            fxi += weight * fx
+                            fyi += weight * fy
+                            ti += weight * ((rx - xi) * fy - (ry - yi) * fx)
+                            tj -= weight * ((rx - xj) * fy - (ry - yj) * fx)
+                            lost += weight * pw
+                            energy += weight * en
+                            if delta > worst:
+                                worst = delta
+                    elif weight < 0 and dvv2 > 0.0:  # overlap counted too often: take it out
+                        dvv = math.sqrt(dvv2)
+                        fx, fy, rx, ry, pw, en = _normal_pair(
+                            px, py, wx, wy, dvv, ri + rj - dvv, rj, xi, yi, vxi, vyi, wi, xj, yj,
+                            vxj, vyj, wj, gamma, normal_id, law, dt)
                         fxi += weight * fx
                         fyi += weight * fy
                         ti += weight * ((rx - xi) * fy - (ry - yi) * fx)
                         tj -= weight * ((rx - xj) * fy - (ry - yj) * fx)
                         lost += weight * pw
                         energy += weight * en
-                        if delta > worst:
-                            worst = delta
-                elif weight < 0 and dvv2 > 0.0:  # overlap counted too often: take it out
-                    dvv = math.sqrt(dvv2)
-                    fx, fy, rx, ry, pw, en = _normal_pair(
-                        px, py, wx, wy, dvv, ri + rj - dvv, rj, xi, yi, vxi, vyi, wi, xj, yj,
-                        vxj, vyj, wj, gamma, normal_id, law, dt)
-                    fxi += weight * fx
-                    fyi += weight * fy
-                    ti += weight * ((rx - xi) * fy - (ry - yi) * fx)
-                    tj -= weight * ((rx - xj) * fy - (ry - yj) * fx)
-                    lost += weight * pw
-                    energy += weight * en
-            f_spring[f, 1] = new_codes
-        if not spring_used:
-            f_spring[f, 0] = 0.0
-    if crossed:
-        worst = CORE_CROSSING
-    out[p, 0] = fxi
-    out[p, 1] = fyi
-    out[p, 2] = ti
-    out[p, 3] = tj
-    out[p, 4] = lost
-    out[p, 5] = energy
-    if worst == CORE_CROSSING:
-        pass
-    elif active > 0:  # the deepest overlap over the allowed one (one division per pair)
-        worst = worst / allowed if allowed > 0.0 else math.inf
-    out[p, 6] = worst
-    out[p, 7] = active
+                f_spring[f, 1] = new_codes
+            if not spring_used:
+                f_spring[f, 0] = 0.0
+        if crossed:
+            worst = CORE_CROSSING
+        out[p, 0] = fxi
+        out[p, 1] = fyi
+        out[p, 2] = ti
+        out[p, 3] = tj
+        out[p, 4] = lost
+        out[p, 5] = energy
+        if worst == CORE_CROSSING:
+            pass
+        elif active > 0:  # the deepest overlap over the allowed one (one division per pair)
+            worst = worst / allowed if allowed > 0.0 else math.inf
+        out[p, 6] = worst
+        out[p, 7] = active
+
+
+# pairs per block of the parallel pair loop: large enough that a call per block costs nothing,
+# small enough for two threads to share a few hundred pairs evenly
+PAIR_BLOCK = 64
+
+
+@nb.njit(cache=True, parallel=True)
+def all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap,
+                    f_spring, pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off, s_cnt,
+                    s_rad, e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
+    """:func:`pair_forces` of pairs 0 … ``n_pairs`` − 1, in parallel blocks of
+    ``PAIR_BLOCK`` pairs (each pair into its own row of ``out``: no atomics, the same result
+    for any thread count).
+
+    Blocks, each a call: numba's parallel passes (fusion, pre-lowering, lowering) grow faster
+    than linearly with a loop's body, and the contact code inlined into a parallel loop was
+    the largest part of a cold compile (77 s for this loop alone). The block function is
+    compiled by the plain pipeline, and one call per 64 pairs costs nothing measurable.
+    """
+    n_blocks = (n_pairs + PAIR_BLOCK - 1) // PAIR_BLOCK
+    for b in nb.prange(n_blocks):
+        p0 = np.int64(b) * PAIR_BLOCK
+        pair_forces(p0, min(p0 + PAIR_BLOCK, np.int64(n_pairs)), pair_i, pair_j, pair_kind,
+                    f_start, f_side, f_v, f_e, f_gap, f_spring, pos, vel, omg, inv_mass, g_disp,
+                    shape_of, gvoff, wv, s_off, s_cnt, s_rad, e_inv2, walls, law_gg, law_gw,
+                    normal_id, tangential_id, consts, out)

@@ -32,7 +32,7 @@ import numpy as np
 
 from .broadphase import OK as REBUILD_OK
 from .broadphase import rebuild
-from .contact import KIND_WALL, pair_forces
+from .contact import KIND_WALL, all_pair_forces
 
 VERLET = 0
 GEAR5 = 1
@@ -270,7 +270,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                     g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
                     crossings += 1
         elif first and resume:  # an event overflow interrupted the step: its crossings wait
-            for g in nb.prange(n):
+            for g in range(n):
                 if g_cross[g] >= 0.0:
                     crossings += 1
         if not (first and compute_only):
@@ -308,24 +308,26 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             # rattler or falling grain no longer halves the interval.
             # With one grain past its half-skin, a second pass finds the second smallest
             # slack (a second reduction folded into the loop above was no faster, measured).
+            # This pass and the other rare loops below are serial: each parallel loop costs
+            # a thread wake-up per call and several seconds of compiling.
             need_rebuild = moved >= 2 or beyond > 0 or (first and resume)
             if moved == 1 and not need_rebuild:
                 second = math.inf
-                for g in nb.prange(n):
+                for g in range(n):
                     if active[g]:
                         slack = g_skin[g] - g_disp[g]
                         if slack > low:
                             second = min(second, slack)
                 need_rebuild = low + second < 0.0
         else:
-            for g in nb.prange(n):
+            for g in range(n):
                 if active[g]:  # the scene changed: frames straight from the angles
                     _world_vertices(g, pos, ang, g_rot, True, shape_of, gvoff, sv, s_off, s_cnt,
                                     wv)
             need_rebuild = True
         if need_rebuild:
             nf_old = counts[1]
-            for f in nb.prange(nf_old):
+            for f in range(nf_old):
                 old_key[f] = f_key[f]
                 old_spring[f, 0] = f_spring[f, 0]
                 old_spring[f, 1] = f_spring[f, 1]
@@ -351,8 +353,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
         # forces of the current state without a step: Δt = 0 for the laws, so that tangential
         # springs are not advanced (ξ += v_t Δt) by a mere recomputation (refresh, first build)
         consts[0] = 0.0 if (first and compute_only) else dt
-        for p in nb.prange(n_pairs):
-            pair_forces(p, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap,
+        all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap,
                         f_spring, pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off,
                         s_cnt, s_rad, e_inv2, walls, law_gg, law_gw, normal_id,
                         tangential_id, consts, pair_out)

@@ -28,6 +28,8 @@ import math
 import numba as nb
 import numpy as np
 
+from .options import HOT
+
 # integer law ids
 NORMAL_SPRING_DASHPOT = 0
 NORMAL_SPRING = 1
@@ -46,7 +48,7 @@ P_CAP = 5  # 1: cap T.3 at μ F_n, 0: no cap
 N_PARAMS = 6
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(inline="always", **HOT)
 def damping_coefficient(law, reduced_mass):
     """γ_n of N.1 [force·time/length]: 2ζ√(m* k_n) from a restitution coefficient, or the
     γ_n given. One value per pair of bodies: a pair computes it once for all its contacts."""
@@ -54,7 +56,7 @@ def damping_coefficient(law, reduced_mass):
     return 2.0 * zeta * math.sqrt(reduced_mass * law[P_KN]) if zeta >= 0.0 else law[P_GAMMA]
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(inline="always", **HOT)
 def normal_force_damped(law_id, law, delta, delta_rate, gamma, dt):
     """F_n ≥ 0 [force] for overlap ``delta`` [length], its rate [length/time] and the pair's
     damping coefficient ``gamma`` (:func:`damping_coefficient`) [force·time/length].
@@ -74,7 +76,7 @@ def normal_force_damped(law_id, law, delta, delta_rate, gamma, dt):
     return f if f > 0.0 else 0.0
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(inline="always", **HOT)
 def tangential_force(law_id, law, fn, delta, vt, spring, dt):
     """(F_t [force], updated spring ξ [length]) for one contact.
 
@@ -105,7 +107,7 @@ def tangential_force(law_id, law, fn, delta, vt, spring, dt):
     return ft, 0.0
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(inline="always", **HOT)
 def stored_energy(normal_id, tangential_id, law, delta, spring):
     """Elastic energy held in one contact's springs [energy]: ½k_nδ² (+ ½k_tξ² for T.1)."""
     e = 0.5 * law[P_KN] * delta * delta
@@ -114,7 +116,7 @@ def stored_energy(normal_id, tangential_id, law, delta, spring):
     return e
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(inline="always", **HOT)
 def dissipated_energy(tangential_id, law, fn, delta, delta_rate, ft, vt, spring_old, spring_new,
                       dt):
     """Energy one contact dissipates in one step [energy].

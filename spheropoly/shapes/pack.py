@@ -42,6 +42,15 @@ class PackedShapes:
     areas: np.ndarray
     second_moments: np.ndarray
 
+    def __setstate__(self, state):
+        # arrays come back writable from a pickle (a checkpoint): keep them read-only, as
+        # built. numba compiles a kernel per argument type, and a writable array is another
+        # type, so a resumed run would compile every kernel a second time.
+        for value in state.values():
+            if isinstance(value, np.ndarray):
+                value.setflags(write=False)
+        self.__dict__.update(state)
+
     @property
     def n_shapes(self):
         return len(self.counts)
