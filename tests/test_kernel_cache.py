@@ -99,7 +99,8 @@ def test_a_checkpoint_passes_the_kernels_the_same_array_types():
 
     import spheropoly as sp
 
-    sim = sp.Simulation(model=sp.ContactModel(kn=1e5), gravity=(0.0, 0.0))
+    sim = sp.Simulation(model=sp.ContactModel(kn=1e5, restitution=0.5),
+                        gravity=(0.0, 0.0))
     sim.add_grain(sp.shapes.load("cow"), (0.0, 0.0))
     sim.add_grain(sp.shapes.disk(0.5), (3.0, 0.0))
     sim.ensure_built()
@@ -108,3 +109,47 @@ def test_a_checkpoint_passes_the_kernels_the_same_array_types():
         before = numba.typeof(getattr(sim.packed, name))
         after = numba.typeof(getattr(back.packed, name))
         assert before == after, (name, before, after)
+
+
+FIRST_RUN = textwrap.dedent("""
+    import sys
+    from numba.core import event
+    import spheropoly as sp
+
+    compiled = []
+
+    class Count(event.Listener):
+        def on_start(self, ev):
+            name = ev.data["dispatcher"].py_func.__module__
+            if name.startswith("spheropoly.kernels"):
+                compiled.append(name)
+
+        def on_end(self, ev):
+            pass
+
+    event.register("numba:compile", Count())
+    model = sp.ContactModel(kn=1e5, restitution=0.5, tangential="cundall-strack", mu=0.5)
+    sim = sp.Simulation(model=model, gravity=(0.0, -9.81))
+    sim.add_wall((-5.0, 0.0), (5.0, 0.0))
+    sim.add_grain(sp.shapes.load("cow"), (0.0, 1.0))
+    sim.add_grain(sp.shapes.disk(0.5), (2.0, 0.6))
+    sim.advance(50)
+    print(len(compiled), repr(sim.positions.tolist()))
+""")
+
+
+def test_four_processes_compiling_into_one_empty_cache_all_succeed(tmp_path):
+    """Four first runs at once on an empty NUMBA_CACHE_DIR: all finish with the same
+    trajectory, and a fifth run afterwards finds every kernel in the cache (compiles none)."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), NUMBA_NUM_THREADS="1")
+    runs = [subprocess.Popen([sys.executable, "-c", FIRST_RUN], env=env, text=True,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE) for _ in range(4)]
+    outs = [r.communicate(timeout=900) for r in runs]
+    assert [r.returncode for r in runs] == [0] * 4, [err[-2000:] for _, err in outs]
+    trajectories = {out.split(" ", 1)[1] for out, _ in outs}
+    assert len(trajectories) == 1
+    compiles = sorted(int(out.split(" ", 1)[0]) for out, _ in outs)
+    assert compiles[0] == 0 and compiles[-1] > 0  # one compiled, the others loaded
+    fifth = subprocess.run([sys.executable, "-c", FIRST_RUN], env=env, text=True,
+                           capture_output=True, timeout=600, check=True)
+    assert fifth.stdout.split(" ", 1) == ["0", trajectories.pop()]
