@@ -462,15 +462,16 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
         t = nb.get_thread_id()
         if staged:
             np_i, nf_i = _grain_lists(
-                np.int64(i), yes, g_count[4, i], g_count[5, i], pos, g_rot, active, shape_of, gvoff, wv,
-                s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+                np.int64(i), yes, g_count[4, i], g_count[5, i], pos, g_rot, active, shape_of,
+                gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
                 cell_head, cell_next, g_skin, t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key,
                 t_gap, g_count[4, i + 1], g_count[5, i + 1], scratch[t, :maxv],
                 scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:], grid_meta, grid_start,
                 grid_cells, grid_edges)
         else:
             np_i, nf_i = _grain_lists(
-                np.int64(i), no, zero, zero, pos, g_rot, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
+                np.int64(i), no, zero, zero, pos, g_rot, active, shape_of, gvoff, wv, s_cnt,
+                s_rad, s_bound,
                 wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, g_skin,
                 pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, zero, zero,
                 scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:],
@@ -516,8 +517,8 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
         else:
             t = nb.get_thread_id()
             _grain_lists(
-                np.int64(i), yes, g_count[0, i], g_count[1, i], pos, g_rot, active, shape_of, gvoff, wv,
-                s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+                np.int64(i), yes, g_count[0, i], g_count[1, i], pos, g_rot, active, shape_of,
+                gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
                 cell_head, cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
                 f_e, f_key, f_gap, max_pairs, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv],
                 scratch[t, 2 * maxv:], grid_meta, grid_start, grid_cells, grid_edges)
