@@ -267,10 +267,10 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_
     entry codes of the vertex pairs it hosts (3 bits per end; see the module docstring).
     ``e_inv2``: 1/|E|² of each packed core edge [1/length²] (saves a division per feature).
     ``walls``: float64 ``[W, 5]`` rows (x_a, y_a, x_b, y_b, radius) [length]: one array, not
-    three, because CPython passes a call of more than 30 arguments as ``*args``, which numba
-    cannot inline (and a tuple of arrays costs reference counting on every pair); for the same
-    reason ``consts`` = (Δt of the laws [time], max_overlap_fraction [-], slack added to the
-    displacement budget below [length]: 0, or ∞ to skip nothing).
+    three, to keep the argument list short (CPython passes a call of more than 30 arguments
+    as ``*args``); for the same reason ``consts`` = (Δt of the laws [time],
+    max_overlap_fraction [-], slack added to the displacement budget below [length]: 0, or ∞
+    to skip nothing).
     ``f_gap``: each feature's gap at the last list build [length]; ``g_disp``: the largest
     displacement of any point of each grain since that build [length]. The distance from a
     vertex to a segment changes by at most the two bodies' displacements, so a feature whose
