@@ -24,7 +24,13 @@ TANGENTIAL_LAWS = {
 
 
 def _positive(name, value, allow_zero=False):
-    ok = value is not None and np.isfinite(value) and (value >= 0 if allow_zero else value > 0)
+    if isinstance(value, str) and value == "auto" and name == "kn":
+        raise ConfigError("ContactModel [kn]: 'auto' is a scene-file value (the silo picks k_n "
+                          "from its grains); in Python give a number, e.g. "
+                          "spheropoly.scenes.silo.auto_stiffness(geometry, grains)")
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+        value, bool)
+    ok = number and np.isfinite(value) and (value >= 0 if allow_zero else value > 0)
     if not ok:
         bound = "≥ 0" if allow_zero else "> 0"
         raise ConfigError(f"ContactModel [{name}]: must be a finite number {bound}, got {value!r}")

@@ -89,6 +89,11 @@ def test_bad_model_and_arguments():
         sp.ContactModel(normal="spring", tangential="cundall-strack", kn=1.0)
     with pytest.raises(ConfigError, match=r"\[restitution\]: must lie in \(0.20"):
         sp.ContactModel(restitution=0.1, kn=1.0)
+    # a scene file's kn = "auto" is not a Python value: one line saying what to do instead
+    with pytest.raises(ConfigError, match=r"\[kn\]: 'auto' is a scene-file value .*auto_stiffness"):
+        sp.ContactModel(restitution=0.5, kn="auto")
+    with pytest.raises(ConfigError, match=r"\[kn\]: must be a finite number > 0, got '5e5'"):
+        sp.ContactModel(restitution=0.5, kn="5e5")
     with pytest.raises(ConfigError, match=r"\[integrator\]: unknown 'rk4'"):
         sp.Simulation(model=MODEL, integrator="rk4")
     with pytest.raises(ConfigError, match=r"\[skin\]: must be None .* got -0.1"):

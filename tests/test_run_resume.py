@@ -45,7 +45,7 @@ def test_the_save_interval_changes_nothing_but_the_frames(tmp_path):
     assert main(["run", str(_scene(tmp_path, "a")), "--out", str(fine), "--quiet"]) == 0
     assert main(["run", str(_scene(tmp_path, "a", save_every=50000)), "--out", str(coarse),
                  "--quiet"]) == 0
-    assert (fine / "exits.csv").read_text() == (coarse / "exits.csv").read_text()
+    assert (fine / "exits.csv").read_bytes() == (coarse / "exits.csv").read_bytes()
     assert (fine / "exits.csv").read_text().count("\n") > 5
     a, b = _final_state(fine), _final_state(coarse)
     assert np.array_equal(a.pos, b.pos) and np.array_equal(a.vel, b.vel)
@@ -77,7 +77,8 @@ def test_a_killed_run_keeps_its_frames_and_resumes_bitwise(tmp_path):
     assert not (killed / "summary.json").exists()
     resumed = _cli("run", "--resume", killed)
     assert resumed.wait(timeout=600) == 0, resumed.stderr.read()
-    assert (killed / "exits.csv").read_text() == (straight / "exits.csv").read_text()
+    # bytes, not text: read_text() would hide a change of line ending at the resume
+    assert (killed / "exits.csv").read_bytes() == (straight / "exits.csv").read_bytes()
     with h5py.File(straight / "trajectory.h5") as f, h5py.File(killed / "trajectory.h5") as g:
         assert complete_frames(f) == complete_frames(g) == len(f["time"]) == len(g["time"])
         for name in ("time", "positions", "angles", "active"):

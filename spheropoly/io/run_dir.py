@@ -30,6 +30,9 @@ from .trajectory import TrajectoryWriter
 
 __all__ = ["RunDirectory", "write_csv_atomic", "write_text_atomic"]
 
+# the first line of exits.csv
+EXITS_HEADER = "time,grain,shape,vx,vy\n"
+
 class RunDirectory:
     """Writer for one run's outputs (see module docstring)."""
 
@@ -74,13 +77,13 @@ class RunDirectory:
         self._h5 = TrajectoryWriter.reopen(self.path / "trajectory.h5", frames)
         csv_path = self.path / "exits.csv"
         lines = (csv_path.read_text().splitlines(keepends=True) if csv_path.is_file()
-                 else ["time,grain,shape,vx,vy\r\n"])
+                 else [EXITS_HEADER])
         if len(lines) < 1 + exits:
             raise ConfigError(f"{csv_path}: has fewer exits than its checkpoint; the run "
                               "directory was changed — run the scene again")
         write_text_atomic(csv_path, "".join(lines[:1 + exits]))
         self._exits = open(self.path / "exits.csv", "a", newline="")
-        self._writer = csv.writer(self._exits)
+        self._writer = csv.writer(self._exits, lineterminator="\n")
         return self
 
     def set_attr(self, key, value):
@@ -91,8 +94,10 @@ class RunDirectory:
         new = self._exits is None
         if new:
             self._exits = open(self.path / "exits.csv", "w", newline="")
-            self._writer = csv.writer(self._exits)
-            self._writer.writerow(["time", "grain", "shape", "vx", "vy"])
+            # one line ending for the rows written now and the rows a resume keeps (read back
+            # with universal newlines): a resumed exits.csv is byte-identical to a straight one
+            self._writer = csv.writer(self._exits, lineterminator="\n")
+            self._exits.write(EXITS_HEADER)
         for row in zip(times, grains, labels, vx, vy):
             self._writer.writerow([f"{row[0]:.9g}", int(row[1]), row[2], f"{row[3]:.6g}",
                                    f"{row[4]:.6g}"])
