@@ -40,17 +40,15 @@ def once(seed):
     silo = Silo(geometry, grains, Silo.default_model(), seed=seed)
     silo.fill(max_time=20.0, max_settle=0.2)
     silo.sim.advance(200)
-    return silo.sim.kernel_choice()
 
 
 t1 = time.perf_counter()
-choice = once(1)
+once(1)
 t_first = time.perf_counter() - t1
 t2 = time.perf_counter()
 once(2)
 t_second = time.perf_counter() - t2
-print(json.dumps({"import": t_import, "first": t_first, "second": t_second,
-                  "paths": choice.get("paths")}))
+print(json.dumps({"import": t_import, "first": t_first, "second": t_second}))
 """
 
 
@@ -70,7 +68,7 @@ def measure():
         cold_total = time.perf_counter() - t
         warm = _probe(cache)
     return {"import": cold["import"], "cold": cold["first"], "warm": warm["first"],
-            "second": warm["second"], "cold_process": cold_total, "paths": cold["paths"]}
+            "second": warm["second"], "cold_process": cold_total}
 
 
 def main(argv=None):
@@ -93,8 +91,6 @@ def main(argv=None):
     for k, r in enumerate(rows, 1):
         lines.append(f"| {k} | {r['import']:.1f} | {r['cold']:.1f} | {r['warm']:.1f} | "
                      f"{r['second']:.2f} |")
-    if rows and rows[0].get("paths"):
-        lines += ["", f"Kernel paths of the scene: {rows[0]['paths']}"]
     Path(args.table).write_text("\n".join(lines) + "\n")
     Path(args.table).with_suffix(".json").write_text(json.dumps(rows, indent=1) + "\n")
     print(f"wrote {args.table}")

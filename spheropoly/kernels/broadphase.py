@@ -272,7 +272,8 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
     # integer constants as int64 values, not literals: numba compiles a callee once per
     # distinct argument type, and each literal (0, 1, KIND_WALL, …) is a type of its own — the
     # four calls below compiled twelve copies of _add_features (cold compile +60 s)
-    side0 = np.int64(0)
+    zero = np.int64(0)
+    side0 = zero
     side1 = np.int64(1)
     two = np.int64(2)
     grain_kind = np.int64(KIND_GRAIN)
@@ -360,15 +361,15 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
             pair_j[pair_base + np_] = w
             pair_kind[pair_base + np_] = KIND_WALL
             f_start[pair_base + np_] = nf
-        nf = _add_features(i, w, WALL_KEY + w, wall_kind, side0, gvoff[i], s_cnt[si], ri, side0,
+        nf = _add_features(i, w, WALL_KEY + w, wall_kind, side0, gvoff[i], s_cnt[si], ri, zero,
                            two, wall_r[w], 0.0, 0.0, 0.0, xi, yi, bi, wv, wall_a, wall_b, skin,
-                           f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, side0, 1.0, 0.0,
+                           f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, zero, 1.0, 0.0,
                            grid_meta, grid_start, grid_cells, grid_edges)
         if s_cnt[si] >= 2:  # wall end points on edges of i
             wx = 0.5 * (wall_a[w, 0] + wall_b[w, 0])
             wy = 0.5 * (wall_a[w, 1] + wall_b[w, 1])
             half = 0.5 * math.hypot(wall_b[w, 0] - wall_a[w, 0], wall_b[w, 1] - wall_a[w, 1])
-            nf = _add_features(i, w, WALL_KEY + w, wall_kind, side1, side0, two, wall_r[w],
+            nf = _add_features(i, w, WALL_KEY + w, wall_kind, side1, zero, two, wall_r[w],
                                gvoff[i],
                                s_cnt[si], ri, xi, yi, bi, wx, wy, half, wv, wall_a, wall_b,
                                skin, f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, si, ci,

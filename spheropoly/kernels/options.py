@@ -6,7 +6,8 @@
   argument passed on, or picked (``law = law_gg if … else law_gw``), costs an atomic increment
   and decrement of its reference count; with two threads on the same arrays those atomics
   bounce one cache line between the cores. Settled pile of 2000 disks, the pair loop: 152 µs
-  per step with them, 50 µs without (``benchmarks/compare.py`` gives the whole step).
+  per step with them, 50–54 µs without (two runs; ``benchmarks/compare.py`` gives the whole
+  step).
 * ``error_model="numpy"``: a division by zero gives ±inf or nan (which the step's finiteness
   check reports with the grain and step) instead of raising inside a worker thread, and
   the division needs no check and no exception path.
