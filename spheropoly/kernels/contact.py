@@ -198,9 +198,10 @@ def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vy
 
 
 @nb.njit(inline="always", **HOT)
-def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, normal_id,
+def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, ri, rj, law, gamma, normal_id,
                tangential_id, dt, max_overlap_fraction, out):
-    """Disk–disk pair ``p`` (one centre–centre feature ``f``) into ``out[p]``.
+    """Disk–disk pair ``p`` (one centre–centre feature ``f``, damping coefficient ``gamma``
+    [force·time/length]) into ``out[p]``.
 
     The same laws and the same bookkeeping as the general path, without its vertex/edge
     set-up: the centres are the closest points, N = (x_i − x_j)/d, the contact point is at
@@ -235,9 +236,7 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, norma
     vry = (vel[i, 1] - wi * arm_i * nx) - (vel[j, 1] + wj * arm_j * nx)
     vn = vrx * nx + vry * ny
     vt = -vrx * ny + vry * nx
-    inv_m = inv_mass[i] + inv_mass[j]
-    fn = normal_force_damped(normal_id, law, delta, -vn,
-                             damping_coefficient(law, 1.0 / inv_m), dt)
+    fn = normal_force_damped(normal_id, law, delta, -vn, gamma, dt)
     spring_old = f_spring[f, 0]
     ft, spring = tangential_force(tangential_id, law, fn, delta, vt, spring_old, dt)
     f_spring[f, 0] = spring
@@ -256,11 +255,13 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, inv_mass, ri, rj, law, norma
 
 
 @nb.njit(**HOT)
-def pair_forces(p0, p1, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap, f_spring,
-                pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
+def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e, f_gap,
+                f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
                 e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
     """Sum the contact forces of each pair p of ``p0`` … ``p1`` − 1 into ``out[p]``.
 
+    ``pair_gamma[p]``: the pair's damping coefficient [force·time/length]
+    (:func:`pair_damping`).
     ``out[p]`` = (F_x on i, F_y on i, torque on i, torque on j, energy dissipated this step,
     stored energy, worst δ / allowed δ — or CORE_CROSSING if the cores cross —, number of
     active contacts) [force, force, force·length, force·length, energy, energy, -, -]. Body j
@@ -285,8 +286,8 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_
         j = pair_j[p]
         kind = pair_kind[p]
         if kind == KIND_GRAIN and s_cnt[shape_of[i]] == 1 and s_cnt[shape_of[j]] == 1:
-            _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, inv_mass, s_rad[shape_of[i]],
-                       s_rad[shape_of[j]], law_gg, normal_id, tangential_id, dt,
+            _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, s_rad[shape_of[i]],
+                       s_rad[shape_of[j]], law_gg, pair_gamma[p], normal_id, tangential_id, dt,
                        max_overlap_fraction, out)
             continue
         # a pair whose listed features are all still apart (most pairs of a settled pile that are
@@ -323,7 +324,6 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_
             rj = s_rad[sj]
             offj = gvoff[j]
             eoffj = s_off[sj]
-            inv_m = inv_mass[i] + inv_mass[j]
             law = law_gg
         else:
             xj = 0.0
@@ -335,7 +335,6 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_
             rj = walls[j, 4]
             offj = 0
             eoffj = 0
-            inv_m = inv_mass[i]
             law = law_gw
         small = min(ri, rj) if rj > 0.0 else ri
         allowed = max_overlap_fraction * small
@@ -347,7 +346,7 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_
         energy = 0.0
         worst = 0.0
         active = 0
-        gamma = -1.0
+        gamma = pair_gamma[p]
         # two polygons (or pills): every feature is a vertex against a core edge, so the
         # distance test can run first, branch-free (selects, a clamp); only the few features
         # within reach go on to the exact closest point and the counting rule below
@@ -424,8 +423,6 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_
                         f_spring[f, 0] = 0.0
                         f_spring[f, 1] = 0.0
                         continue
-            if gamma < 0.0:  # the pair's damping, once, at its first contact
-                gamma = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
             spring_used = False
             if e >= 0 and 0.0 < t < 1.0:
                 # P inside the edge's slab: always one contact (a vertex in a notch touching two
@@ -555,14 +552,33 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_
         out[p, 7] = active
 
 
+@nb.njit(**HOT)
+def pair_damping(n_pairs, pair_i, pair_j, pair_kind, inv_mass, law_gg, law_gw, pair_gamma):
+    """Each listed pair's damping coefficient γ_n = 2ζ√(m* k_n) (or the γ_n given)
+    [force·time/length], m* = 1/(1/m_i + 1/m_j) (a wall: m_i), into ``pair_gamma``.
+
+    Constant while a pair is listed: computed once per list build, not per contact and step
+    (a square root and a division per contact; in a settled pile most listed pairs touch).
+    """
+    for p in range(n_pairs):
+        i = pair_i[p]
+        if pair_kind[p] == KIND_GRAIN:
+            inv_m = inv_mass[i] + inv_mass[pair_j[p]]
+            law = law_gg
+        else:
+            inv_m = inv_mass[i]
+            law = law_gw
+        pair_gamma[p] = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
+
+
 # pairs per block of the parallel pair loop: large enough that a call per block costs nothing,
 # small enough for two threads to share a few hundred pairs evenly
 PAIR_BLOCK = 64
 
 
 @nb.njit(cache=True, parallel=True)
-def all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap,
-                    f_spring, pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off, s_cnt,
+def all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e,
+                    f_gap, f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off, s_cnt,
                     s_rad, e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
     """:func:`pair_forces` of pairs 0 … ``n_pairs`` − 1, in parallel blocks of
     ``PAIR_BLOCK`` pairs (each pair into its own row of ``out``: no atomics, the same result
@@ -577,6 +593,6 @@ def all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_
     for b in nb.prange(n_blocks):
         p0 = np.int64(b) * PAIR_BLOCK
         pair_forces(p0, min(p0 + PAIR_BLOCK, np.int64(n_pairs)), pair_i, pair_j, pair_kind,
-                    f_start, f_side, f_v, f_e, f_gap, f_spring, pos, vel, omg, inv_mass, g_disp,
+                    pair_gamma, f_start, f_side, f_v, f_e, f_gap, f_spring, pos, vel, omg, g_disp,
                     shape_of, gvoff, wv, s_off, s_cnt, s_rad, e_inv2, walls, law_gg, law_gw,
                     normal_id, tangential_id, consts, out)

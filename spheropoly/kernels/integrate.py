@@ -32,7 +32,7 @@ import numpy as np
 
 from .broadphase import OK as REBUILD_OK
 from .broadphase import rebuild
-from .contact import KIND_WALL, all_pair_forces
+from .contact import KIND_WALL, all_pair_forces, pair_damping
 
 VERLET = 0
 GEAR5 = 1
@@ -163,8 +163,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction, skip_far,
             gear, gear_coef,
             domain, skin_rule, g_skin, cell_head, cell_next,
-            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring,
-            old_key, old_spring, counts, g_pstart, g_plist, pos_ref, ang_ref, scratch, g_count,
+            pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e, f_key, f_gap,
+            f_spring, old_key, old_spring, counts, g_pstart, g_plist, pos_ref, ang_ref, scratch, g_count,
             staging,
             grid_meta, grid_start, grid_cells, grid_edges,
             pair_out, g_flag, g_disp, g_cross,
@@ -348,13 +348,14 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             counts[0] = np_
             counts[1] = nf
             counts[2] += 1
+            pair_damping(np_, pair_i, pair_j, pair_kind, inv_mass, law_gg, law_gw, pair_gamma)
         # ---- 3. contact forces ----------------------------------------------------------
         n_pairs = counts[0]
         # forces of the current state without a step: Δt = 0 for the laws, so that tangential
         # springs are not advanced (ξ += v_t Δt) by a mere recomputation (refresh, first build)
         consts[0] = 0.0 if (first and compute_only) else dt
-        all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_gap,
-                        f_spring, pos, vel, omg, inv_mass, g_disp, shape_of, gvoff, wv, s_off,
+        all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v,
+                        f_e, f_gap, f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off,
                         s_cnt, s_rad, e_inv2, walls, law_gg, law_gw, normal_id,
                         tangential_id, consts, pair_out)
         # ---- 4. accelerations and post-force update -------------------------------------

@@ -50,6 +50,7 @@ class KernelArrays:
         self.pair_i = np.zeros(pairs, dtype=np.int32)
         self.pair_j = np.zeros(pairs, dtype=np.int32)
         self.pair_kind = np.zeros(pairs, dtype=np.int8)
+        self.pair_gamma = np.zeros(pairs)  # damping coefficient per pair (kernels.contact)
         self.f_start = np.zeros(pairs + 1, dtype=np.int64)
         self.pair_out = np.zeros((pairs, 8))
         self.g_pstart = np.zeros(n + 1, dtype=np.int64)

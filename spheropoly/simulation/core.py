@@ -9,6 +9,7 @@
 import numpy as np
 
 from ..errors import ConfigError
+from ..kernels.contact import pair_damping
 from ..model import ContactModel
 from ..thread_tuner import ThreadTuner
 from .arrays import _vec2
@@ -107,6 +108,12 @@ class Simulation(SceneBuilding, Stepping, StateReading):
             self.tuner = ThreadTuner("auto")
         if "dt_factor" not in state:
             self.dt_factor = 1.0
+        if state.get("_built") and "pair_gamma" not in state:
+            # before the damping was kept per pair (kernels.contact.pair_damping)
+            self.pair_gamma = np.zeros(len(self.pair_i))
+            pair_damping(int(self.counts[0]), self.pair_i, self.pair_j, self.pair_kind,
+                         self.inv_mass, self.model.params(), self.wall_model.params(),
+                         self.pair_gamma)
         if "g_energy" not in state and "ledger" in state:
             # before the per-grain ledger: the old totals, carried as they were
             self.g_energy = np.zeros((len(self.pos), 2))
