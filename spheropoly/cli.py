@@ -67,6 +67,25 @@ def _cmd_shape_show(args):
     return 0
 
 
+def _cmd_checkpoint_convert(args):
+    from .io.checkpoint import LEGACY_NAME, convert
+
+    folders = []
+    for given in args.folders:
+        folder = Path(given)
+        if not folder.is_dir():
+            raise SpheropolyError(f"{folder}: no such folder")
+        found = ([folder] if (folder / LEGACY_NAME).is_file()
+                 else sorted(p.parent for p in folder.rglob(LEGACY_NAME)))
+        if not found:
+            raise SpheropolyError(f"{folder}: no {LEGACY_NAME} in it or below it; nothing to "
+                                  "convert")
+        folders += found
+    for folder in folders:
+        print(f"converted {convert(folder)}")
+    return 0
+
+
 def _add_shape_options(parser):
     parser.add_argument("shape", help="library name (cow, pill, disk, ...) or outline file")
     parser.add_argument("--radius", type=float, help="sweep radius [length]")
@@ -91,6 +110,15 @@ def build_parser():
     _add_shape_options(show)
     show.add_argument("--out", help="picture to write (.png/.pdf/.svg); default NAME.png")
     show.set_defaults(func=_cmd_shape_show)
+
+    checkpoint = sub.add_parser("checkpoint", help="checkpoints of runs and campaigns")
+    checkpoint_sub = checkpoint.add_subparsers(dest="checkpoint_command", required=True)
+    conv = checkpoint_sub.add_parser(
+        "convert", help="convert the pickled checkpoints (checkpoint.pkl) of an earlier "
+        "version to checkpoint.npz; this unpickles them: only for files you made")
+    conv.add_argument("folders", nargs="+", help="a run or campaign folder, or a folder "
+                      "holding them (a sweep): every checkpoint.pkl in it or below it")
+    conv.set_defaults(func=_cmd_checkpoint_convert)
 
     from . import cli_sim
 

@@ -65,7 +65,7 @@ def _cmd_run(args):
     print(f"{s['label']}: {s['exits']} exits, flow rate {q['rate']:.4g} ± {q['error']:.2g} "
           f"grains/time, {s['temporary_clogs']} temporary clog(s), ended by {s['ended_by']}")
     print(f"wrote {out}/ (config.toml, trajectory.h5, exits.csv, summary.json, "
-          "checkpoint.pkl)")
+          "checkpoint.npz)")
     return 0
 
 

@@ -7,7 +7,6 @@ with a progress bar, writes the run directory as it goes, and analyses the exits
 
 import copy
 import math
-import pickle
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +17,8 @@ from . import __version__
 from .analysis.discharge import avalanche_sizes, clogs, flow_rate
 from .analysis.flow import steady_flow
 from .errors import ConfigError
-from .io.run_dir import RunDirectory, write_bytes_atomic
+from .io import checkpoint as checkpoint_file
+from .io.run_dir import RunDirectory
 from .io.scene_file import dump_scene, resolve_scene
 from .model import model_from_section
 from .scenes.silo import GrainMix, Silo, SiloGeometry, auto_stiffness
@@ -26,8 +26,8 @@ from .shapes import load
 
 __all__ = ["CHECKPOINT", "DEFAULT_SILO", "build_silo", "run_silo"]
 
-#: A run directory's checkpoint (a Python pickle of the silo and the run's counters).
-CHECKPOINT = "checkpoint.pkl"
+#: A run directory's checkpoint (the silo and the run's counters as data: spheropoly.io.checkpoint).
+CHECKPOINT = checkpoint_file.NAME
 
 #: The embedded default of ``spheropoly silo`` (one dict per TOML section).
 DEFAULT_SILO = {
@@ -105,7 +105,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
     permanent clog (no exit for ``clogs.permanent_after``, or the grains at rest with no exit
     for ``clogs.tau``). Exits are counted, fallen grains recycled and the clog rules checked
     every ``clogs.check_every`` [time]; frames are saved every ``run.save_every`` steps and
-    ``checkpoint.pkl`` every ``run.checkpoint_every`` steps and at the end — neither changes
+    ``checkpoint.npz`` every ``run.checkpoint_every`` steps and at the end — neither changes
     the physics or the bookkeeping. ``resume=True`` continues the run in ``out_dir`` from its
     checkpoint (``scene`` is ignored: the checkpoint holds the scene it ran); the continued run
     is bitwise the uninterrupted one (for any thread count). ``threads``: numba threads per
@@ -340,14 +340,12 @@ def _wall_summary(silo, state):
 
 
 def _save_checkpoint(folder, scene, silo, state, wall_start):
-    blob = {"format": 1, "kind": "silo run", "spheropoly_version": __version__, "scene": scene,
-            "silo": silo,
+    blob = {"scene": scene, "silo": silo,
             "state": _RunState(**{**state.__dict__, "wall_before": state.wall_before
                                   + time.perf_counter() - wall_start})}
     # whole or not at all: without room for it the previous checkpoint stays (io.room)
-    write_bytes_atomic(Path(folder) / CHECKPOINT,
-                       pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL),
-                       resume=f"`spheropoly run --resume {folder}`")
+    checkpoint_file.save(Path(folder) / CHECKPOINT, blob, "silo run",
+                         resume=f"`spheropoly run --resume {folder}`")
 
 
 def _resume(out_dir):
@@ -358,17 +356,12 @@ def _resume(out_dir):
     path = folder / CHECKPOINT
     if not folder.is_dir():
         raise ConfigError(f"--resume {folder}: no such run directory")
+    if not path.is_file() and (folder / checkpoint_file.LEGACY_NAME).is_file():
+        raise ConfigError(checkpoint_file.legacy_hint(folder))
     if not path.is_file():
-        raise ConfigError(f"--resume {folder}: no {CHECKPOINT} in it (a run of an older "
-                          "version, or killed before its first frame); run it again")
-    try:
-        with open(path, "rb") as f:
-            blob = pickle.load(f)
-    except Exception as exc:  # noqa: BLE001 — truncated or foreign file: one clear line
-        raise ConfigError(f"{path}: not a readable checkpoint ({type(exc).__name__}); run the "
-                          "scene again") from None
-    if not isinstance(blob, dict) or blob.get("kind") != "silo run" or blob.get("format") != 1:
-        raise ConfigError(f"{path}: not a silo-run checkpoint of this spheropoly version")
+        raise ConfigError(f"--resume {folder}: no {CHECKPOINT} in it (killed before its first "
+                          "frame); run it again")
+    blob = checkpoint_file.load(path, "silo run")  # one line for a foreign or truncated file
     state = blob["state"]
     out = RunDirectory.reopen(folder, frames=state.frames, exits=state.exits_written)
     return blob["silo"], state, blob["scene"], out

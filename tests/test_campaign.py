@@ -3,7 +3,6 @@
 import csv
 import json
 import os
-import pickle
 import signal
 import subprocess
 import sys
@@ -13,6 +12,7 @@ import numpy as np
 import pytest
 
 from spheropoly.errors import ConfigError
+from spheropoly.io import checkpoint
 from spheropoly.studies.campaign import ClogRules, run_campaign
 
 NARROW = {"silo": {"width": 12.0, "height": 30.0, "outlet": 2.5},
@@ -86,8 +86,8 @@ def test_a_continued_campaign_is_bitwise_the_uninterrupted_one(tmp_path):
     assert (tmp_path / "split" / "avalanches.csv").read_text().startswith(first)
     states = []
     for name in ("straight", "split"):
-        with open(tmp_path / name / "checkpoint.pkl", "rb") as f:
-            states.append(pickle.load(f)["silo"].sim)
+        blob = checkpoint.load(tmp_path / name / "checkpoint.npz", "campaign")
+        states.append(blob["silo"].sim)
     a, b = states
     assert a.time == b.time and a.step_count == b.step_count
     for field in ("pos", "ang", "vel", "omg", "f_spring", "active", "exited"):
@@ -107,9 +107,9 @@ def test_a_campaign_continues_only_with_the_rules_it_was_made_with(tmp_path):
     with pytest.raises(ConfigError, match="not empty.*resume"):
         run_campaign(NARROW, tmp_path / "c", ClogRules(clogs=2))
     before = (tmp_path / "c" / "campaign.json").read_text()
-    blob = (tmp_path / "c" / "checkpoint.pkl").read_bytes()
-    (tmp_path / "c" / "checkpoint.pkl").write_bytes(blob[: len(blob) // 2])  # truncated
-    with pytest.raises(ConfigError, match="checkpoint.pkl: not a readable campaign checkpoint"):
+    blob = (tmp_path / "c" / "checkpoint.npz").read_bytes()
+    (tmp_path / "c" / "checkpoint.npz").write_bytes(blob[: len(blob) // 2])  # truncated
+    with pytest.raises(ConfigError, match="checkpoint.npz: not a spheropoly checkpoint"):
         run_campaign(NARROW, tmp_path / "c", ClogRules(clogs=2), resume=True)
     assert (tmp_path / "c" / "campaign.json").read_text() == before  # nothing touched
 

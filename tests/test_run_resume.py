@@ -2,7 +2,6 @@
 a run killed with SIGKILL keeps its frames readable and resumes (spheropoly run --resume)."""
 
 import os
-import pickle
 import signal
 import subprocess
 import sys
@@ -12,6 +11,7 @@ import h5py
 import numpy as np
 
 from spheropoly.cli import main
+from spheropoly.io import checkpoint
 from spheropoly.io.trajectory import complete_frames
 
 SCENE = """
@@ -34,8 +34,7 @@ def _cli(*argv):
 
 
 def _final_state(run_dir):
-    with open(run_dir / "checkpoint.pkl", "rb") as f:
-        return pickle.load(f)["silo"].sim
+    return checkpoint.load(run_dir / "checkpoint.npz", "silo run")["silo"].sim
 
 
 def test_the_save_interval_changes_nothing_but_the_frames(tmp_path):
@@ -103,12 +102,12 @@ def test_a_run_whose_disk_fills_stops_in_one_line_keeps_its_files_and_resumes(tm
     the command that continues, exit code 2; every file left readable (the frames written,
     the checkpoint); once the limit is gone `spheropoly run --resume` finishes it, and the
     frames and exits are bitwise those of a run that never stopped."""
-    scene = _scene(tmp_path, "s", duration=3.0)
+    scene = _scene(tmp_path, "s", duration=3.0, save_every=150)
     straight, full = tmp_path / "straight", tmp_path / "full"
     whole = _cli("run", scene, "--out", straight)
     assert whole.wait(timeout=600) == 0, whole.stderr.read()
     size = (straight / "trajectory.h5").stat().st_size
-    ckpt = (straight / "checkpoint.pkl").stat().st_size
+    ckpt = (straight / "checkpoint.npz").stat().st_size
     limit = ckpt + 400_000  # room for a checkpoint and its margin, not for the trajectory
     assert size > limit
     proc = subprocess.Popen([sys.executable, "-m", "spheropoly", "run", str(scene), "--out",
@@ -124,9 +123,8 @@ def test_a_run_whose_disk_fills_stops_in_one_line_keeps_its_files_and_resumes(tm
     assert all(p.stat().st_size <= limit for p in full.iterdir())
     with h5py.File(full / "trajectory.h5", "r") as f:  # every frame written is whole
         n = complete_frames(f)
-        assert 2 <= n < 101 and np.isfinite(f["positions"][:n]).all()
-    with open(full / "checkpoint.pkl", "rb") as f:
-        assert pickle.load(f)["kind"] == "silo run"
+        assert 2 <= n < 201 and np.isfinite(f["positions"][:n]).all()
+    assert checkpoint.load(full / "checkpoint.npz", "silo run")["scene"]
     resumed = _cli("run", "--resume", full)
     assert resumed.wait(timeout=600) == 0, resumed.stderr.read()
     assert (full / "exits.csv").read_bytes() == (straight / "exits.csv").read_bytes()
@@ -141,10 +139,10 @@ def test_resume_refuses_what_it_cannot_continue(tmp_path, capsys):
     assert "no such run directory" in capsys.readouterr().err
     (tmp_path / "empty").mkdir()
     assert main(["run", "--resume", str(tmp_path / "empty"), "--quiet"]) == 2
-    assert "no checkpoint.pkl in it" in capsys.readouterr().err
-    (tmp_path / "empty" / "checkpoint.pkl").write_bytes(b"\x80\x05garbage")
+    assert "no checkpoint.npz in it" in capsys.readouterr().err
+    (tmp_path / "empty" / "checkpoint.npz").write_bytes(b"\x80\x05garbage")
     assert main(["run", "--resume", str(tmp_path / "empty"), "--quiet"]) == 2
-    assert "not a readable checkpoint" in capsys.readouterr().err
+    assert "not a spheropoly checkpoint" in capsys.readouterr().err
     assert main(["run", str(_scene(tmp_path, "x")), "--resume", str(tmp_path / "empty"),
                  "--quiet"]) == 2
     assert "give only the run directory" in capsys.readouterr().err

@@ -28,7 +28,6 @@ Engines:
 
 import csv
 import math
-import pickle
 import time
 from contextlib import contextmanager
 
@@ -36,6 +35,7 @@ import numpy as np
 from common import WORK, foreign_load
 
 from spheropoly.analysis.clogging import mean_avalanche
+from spheropoly.io import checkpoint
 from spheropoly.scenes.silo import free_spots
 
 G = 9.81
@@ -129,8 +129,9 @@ def run_spheropoly(n, clogs, kn, seed, threads=2, log=print, max_time=None, leve
     with open(out / "avalanches.csv") as f:
         sizes = [int(r["avalanche"]) for r in csv.DictReader(f)]
     res = summarize(sizes, seconds, got)
-    with open(out / "checkpoint.pkl", "rb") as f:  # written by this campaign just now
-        res["kn_resolved"] = float(pickle.load(f)["silo"].sim.model.kn)
+    # written by this campaign just now
+    blob = checkpoint.load(out / "checkpoint.npz", "campaign")
+    res["kn_resolved"] = float(blob["silo"].sim.model.kn)
     res.update(ended_by=summary["ended_by"], dt=summary["dt"],
                discharge_time=summary["discharge_time"], exits=summary["exits"],
                kernel_seconds=summary["timings"]["kernel_seconds"],

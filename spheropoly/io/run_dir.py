@@ -11,7 +11,8 @@ Layout::
                          on/off and the contact forces; the shapes (spheropoly.io.trajectory)
     DIR/exits.csv        time,grain,shape,vx,vy  (time since the gate opened)
     DIR/summary.json     version, seed, model, dt, kernel choice, timings, accounting, results
-    DIR/checkpoint.pkl   the state to continue from (``spheropoly run --resume DIR``)
+    DIR/checkpoint.npz   the state to continue from (``spheropoly run --resume DIR``; data,
+                         not a pickle: spheropoly.io.checkpoint)
 
 A frame is complete when its time is written (time is written last, its fill value is NaN):
 a run killed in the middle of a frame leaves that frame's time NaN and every earlier frame

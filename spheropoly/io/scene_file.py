@@ -53,7 +53,7 @@ SCHEMA = {
         "save_every": (int, 500, "positive", ("steps between saved frames (saving changes "
                        "nothing else)")),
         "checkpoint_every": (int, 20000, "positive",
-                             "steps between checkpoints (checkpoint.pkl, for --resume)"),
+                             "steps between checkpoints (checkpoint.npz, for --resume)"),
         "seed": (int, 1, "nonnegative", "random seed (filling, sizes, shapes)"),
         "reinject": (bool, False, None, "put exited grains back at the top"),
         "integrator": (str, "verlet", None, "verlet | gear5 | euler"),

@@ -26,11 +26,11 @@ come, each file replaced atomically, so a killed campaign keeps every finished a
   arch's grains) for pictures;
 * ``trajectory.h5`` (with ``movie_time`` > 0): a frame per check for the first ``movie_time``
   of discharge, for a movie (spheropoly.io.trajectory);
-* ``checkpoint.pkl``: everything needed to continue — the silo (positions, angles,
+* ``checkpoint.npz``: everything needed to continue — the silo (positions, angles,
   velocities, spins, contact springs and neighbour lists, time, exit events, the random
   state, the reinjection and lift bookkeeping) and the campaign's counters; written after
-  each clog, every ``checkpoint_seconds`` of wall time and at the end. A Python pickle: load
-  only checkpoints you made.
+  each clog, every ``checkpoint_seconds`` of wall time and at the end. Data, not a pickle
+  (spheropoly.io.checkpoint): loading one runs nothing it holds.
 
 ``run_campaign(..., resume=True)`` continues from the checkpoint, to more clogs or a longer
 ``max_time`` if asked; with the same numba thread count the continued campaign is bitwise the
@@ -42,7 +42,6 @@ Times in the scene's unit [time]; sizes in grains.
 import json
 import math
 import os
-import pickle
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -53,8 +52,9 @@ from .. import __version__
 from ..analysis.clogging import JAMMING_N, jamming_probability, mean_avalanche, pooled_flow_rate
 from ..analysis.outlet_profile import OutletProfile
 from ..errors import ConfigError
+from ..io import checkpoint as checkpoint_file
 from ..io.room import ensure_room
-from ..io.run_dir import write_bytes_atomic, write_csv_atomic, write_text_atomic
+from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import resolve_scene
 from ..io.trajectory import TrajectoryWriter
 from ..silo_job import build_silo, geometry_attrs
@@ -62,7 +62,7 @@ from ..silo_job import build_silo, geometry_attrs
 __all__ = ["CHECKPOINT", "ClogRules", "fixed_rules", "run_campaign"]
 
 #: File name of a campaign's checkpoint inside its folder.
-CHECKPOINT = "checkpoint.pkl"
+CHECKPOINT = checkpoint_file.NAME
 #: Fields of ClogRules a continued campaign may change (how far it goes, not what a clog is).
 EXTENSIBLE = ("clogs", "max_time")
 
@@ -185,6 +185,8 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
     out = Path(out_dir)
     wall_start = time.perf_counter()
     checkpoint = out / CHECKPOINT
+    if resume and not checkpoint.is_file() and (out / checkpoint_file.LEGACY_NAME).is_file():
+        raise ConfigError(checkpoint_file.legacy_hint(out))
     if resume and checkpoint.is_file():
         silo, state = _load_checkpoint(checkpoint, scene, rules)
     else:
@@ -314,13 +316,12 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
 
 
 def _save_checkpoint(path, scene, rules, silo, state, wall_start):
-    blob = {"format": 1, "spheropoly_version": __version__, "scene": scene,
-            "rules": fixed_rules(rules), "silo": silo,
+    blob = {"scene": scene, "rules": fixed_rules(rules), "silo": silo,
             "state": _Progress(**{**state.__dict__,
                                   "wall_before": state.wall_before
                                   + time.perf_counter() - wall_start})}
     # whole or not at all: without room for it the previous checkpoint stays (io.room)
-    write_bytes_atomic(path, pickle.dumps(blob, protocol=pickle.HIGHEST_PROTOCOL))
+    checkpoint_file.save(path, blob, "campaign")
 
 
 def fixed_rules(rules):
@@ -335,15 +336,7 @@ def fixed_rules(rules):
 
 
 def _load_checkpoint(path, scene, rules):
-    try:
-        with open(path, "rb") as f:
-            blob = pickle.load(f)
-    except Exception as exc:  # noqa: BLE001 — a truncated or foreign file: one clear line
-        raise ConfigError(f"{path}: not a readable campaign checkpoint ({type(exc).__name__}); "
-                          "delete it to start the campaign afresh") from None
-    if not isinstance(blob, dict) or blob.get("format") != 1:
-        raise ConfigError(f"{path}: not a campaign checkpoint of this spheropoly version; "
-                          "delete it to start the campaign afresh")
+    blob = checkpoint_file.load(path, "campaign")  # one line for a foreign or truncated file
     if blob["scene"] != scene:
         raise ConfigError(f"{path}: the checkpoint was made for another scene; continue it with "
                           "the scene it was made for (campaign.json [scene]) or use a new folder")

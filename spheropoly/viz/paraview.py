@@ -170,7 +170,7 @@ def export_vtk(traj, out, *, every=1, tolerance=None, overwrite=False, stress=No
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder; --format vtk writes a "
                           "folder — pick another name")
-    if (out / "trajectory.h5").exists() or (out / "checkpoint.pkl").exists():
+    if (out / "trajectory.h5").exists() or (out / "checkpoint.npz").exists():
         raise ConfigError(f"--out {out}: is a run directory; give a new folder for the "
                           f"ParaView files (e.g. {out}/paraview)")
     check_out(out, overwrite, traj)
