@@ -28,7 +28,7 @@ import numba
 
 from spheropoly.bench import settle_scene
 from spheropoly.io.scene_file import resolve_scene
-from spheropoly.silo_job import build_silo
+from spheropoly.studies.scene_run import build_silo
 from spheropoly.thread_tuner import CoreMonitor, ThreadTuner
 
 

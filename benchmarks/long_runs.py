@@ -80,7 +80,7 @@ def creep(steps, every, out):
 
 def memory(grains, minutes, sample, out):
     from spheropoly.io.scene_file import resolve_scene
-    from spheropoly.silo_job import build_silo
+    from spheropoly.studies.scene_run import build_silo
 
     width = max(20.0, (grains / 2.2) ** 0.5)
     scene = resolve_scene({"silo": {"width": width, "height": 2.6 * width,

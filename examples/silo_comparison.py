@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from spheropoly.silo_job import DEFAULT_SILO, run_silo
+from spheropoly.studies.scene_run import DEFAULT_SILO, run_silo
 
 smoke = os.environ.get("SPHEROPOLY_SMOKE") == "1"
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "silo-example")

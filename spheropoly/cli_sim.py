@@ -42,7 +42,7 @@ def _workers_and_threads(args):
 
 def _cmd_run(args):
     from .io.scene_file import load_scene
-    from .silo_job import run_silo
+    from .studies.scene_run import run_silo
 
     if args.resume is not None:
         if args.scene is not None or args.out is not None or args.overwrite:
@@ -87,7 +87,7 @@ def _fresh_folder(base):
 
 
 def _cmd_silo(args):
-    from .studies.silo_comparison import (
+    from .studies.shape_comparison import (
         DEFAULT_CLOGS,
         DEFAULT_OUTLETS,
         DEFAULT_SCENE,
@@ -105,12 +105,22 @@ def _cmd_silo(args):
     if args.out is None and (args.resume or args.overwrite):
         raise ConfigError("--resume/--overwrite: name the report folder with --out")
     out = Path(args.out) if args.out else _fresh_folder("silo-report")
+    import shlex
+    import sys
+    import time
+
+    from .io.provenance import record_invocation
+
+    started, clock = time.time(), time.perf_counter()
     _, table = run_comparison(out, shapes=args.shape or ["disk", "cow"],
                               outlets=args.outlet or list(DEFAULT_OUTLETS),
                               clogs=DEFAULT_CLOGS if args.clogs is None else args.clogs,
                               max_time=args.max_time, scene=scene, workers=args.workers,
                               progress=not args.quiet, resume=args.resume,
                               overwrite=args.overwrite, threads=args.threads)
+    # the command as given, its wall time and the machine: the README's table cites them
+    record_invocation(out, shlex.join(["spheropoly", *sys.argv[1:]]), started,
+                      time.perf_counter() - clock, workers=args.workers)
     print()
     print(table)
     movies = ", ".join(sorted(p.name for p in out.glob("movie-*.mp4")))

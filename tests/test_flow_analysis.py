@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from spheropoly.analysis.flow import fit_beverloo, mser_truncation, steady_flow
+from spheropoly.analysis.flow_rate import fit_beverloo, mser_truncation, steady_flow
 
 
 def _exits_with_startup(rng, rate, ramp, duration):
@@ -64,7 +64,7 @@ def test_beverloo_fit_needs_enough_outlets():
 
 def test_periods_flow_rate_cuts_the_first_period_and_pools_the_rest():
     from spheropoly.analysis.clogging import pooled_flow_rate
-    from spheropoly.analysis.flow import periods_flow_rate
+    from spheropoly.analysis.flow_rate import periods_flow_rate
 
     rng = np.random.default_rng(7)
     ramp = np.cumsum(np.linspace(2.0, 0.2, 30))  # a start-up: exits ever closer
@@ -214,7 +214,7 @@ def test_two_flowing_periods_of_correlated_exits_get_an_honest_error():
     """A discharge with one lifted clog: two periods of AR(1)-correlated exits at a known rate.
     The pooled error must have unit pulls — a ratio estimator over two periods can be far too
     small by chance (0.2 % where 2 % was right, in a Beverloo run)."""
-    from spheropoly.analysis.flow import periods_flow_rate
+    from spheropoly.analysis.flow_rate import periods_flow_rate
 
     rng = np.random.default_rng(8)
     pulls = []

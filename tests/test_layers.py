@@ -6,7 +6,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).parents[1] / "spheropoly"
 RANK = {"shapes": 0, "errors": 0, "kernels": 1, "model": 2, "simulation": 2, "scenes": 2,
-        "io": 2, "bench": 3, "bench_report": 4, "thread_tuner": 2, "analysis": 3, "viz": 3, "silo_job": 3, "studies": 4, "cli": 5,
+        "io": 2, "bench": 3, "bench_report": 4, "thread_tuner": 2, "analysis": 3, "viz": 3, "studies": 4, "cli": 5,
         "cli_sim": 5}
 
 

@@ -9,7 +9,7 @@ import pytest
 from spheropoly.io.scene_file import resolve_scene
 from spheropoly.scenes.silo import GrainMix, SiloGeometry, auto_stiffness
 from spheropoly.shapes import disk
-from spheropoly.silo_job import build_silo
+from spheropoly.studies.scene_run import build_silo
 from spheropoly.studies.campaign import ClogRules, run_campaign
 
 SILO = {"silo": {"width": 12.0, "height": 26.0, "outlet": 2.5},

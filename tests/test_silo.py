@@ -14,7 +14,7 @@ from spheropoly.cli import main
 from spheropoly.errors import ConfigError
 from spheropoly.io.scene_file import load_scene, resolve_scene
 from spheropoly.scenes.silo import GrainMix, Silo, SiloGeometry
-from spheropoly.silo_job import run_silo
+from spheropoly.studies.scene_run import run_silo
 
 
 def small_scene(**changes):
@@ -114,7 +114,7 @@ def test_narrow_outlet_clogs_disks_permanently(tmp_path):
 
 
 def test_the_main_job_replaces_only_its_own_report(tmp_path):
-    from spheropoly.studies.silo_comparison import MARKER, prepare_folder
+    from spheropoly.studies.shape_comparison import MARKER, prepare_folder
 
     report = tmp_path / "report"
     (report / "runs" / "old").mkdir(parents=True)
@@ -191,7 +191,7 @@ def test_scene_file_errors(tmp_path, text, message):
 
 def test_grains_too_large_for_the_outlet(tmp_path):
     scene = load_scene(write(tmp_path, "[silo]\noutlet = 1.0\n[grains]\ndiameter = 1.2\n"))
-    from spheropoly.silo_job import build_silo
+    from spheropoly.studies.scene_run import build_silo
 
     with pytest.raises(ConfigError, match=r"\[diameter\]: grains up to 1.2 .* never pass an "
                        r"outlet of 1"):
@@ -249,6 +249,13 @@ def test_main_job_compares_clogging_of_disks_and_cows(tmp_path, capsys):
                  "ccdf.csv", "mean_avalanche.png", "jamming.png", "runs.csv", "aggregate.csv",
                  "comparison.json", "movie-disk-D2.8.mp4", "movie-cow-D2.8.mp4"):
         assert (out / name).is_file(), name
+    # the table says which settings ran, as resolved (the cow's own step from its lever arm)
+    settings = [x for x in (out / "table.md").read_text().splitlines()
+                if x.startswith("Settings:")]
+    assert len(settings) == 1
+    for shape in ("disk", "cow"):
+        summary = json.loads(next((out / "runs").glob(f"{shape}-*/campaign.json")).read_text())
+        assert f"{shape}: k_n = {summary['kn']:.3g}, Δt = {summary['dt']:.3g}" in settings[0]
     rows = list(csv.DictReader(open(out / "table.csv")))
     assert [(r["shape"], float(r["outlet"])) for r in rows] == [  # shapes in the order asked
         ("disk", 2.4), ("disk", 2.8), ("cow", 2.4), ("cow", 2.8)]

@@ -26,7 +26,7 @@ def _campaign(f, kn, sizes, sleep_after=0.0):
     import csv
 
     from ..io.scene_file import resolve_scene
-    from ..silo_job import build_silo
+    from ..studies.scene_run import build_silo
     from ..studies.campaign import ClogRules, run_campaign
 
     scene = resolve_scene({**CAMPAIGN_SCENE, "model": {**CAMPAIGN_SCENE["model"], "kn": kn}})

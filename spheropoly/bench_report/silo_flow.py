@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 
-from ..analysis.flow import periods_flow_rate
+from ..analysis.flow_rate import periods_flow_rate
 from ..errors import ConfigError, SimulationError, SpheropolyError
 from ..io.run_dir import write_csv_atomic
 from ..model import ContactModel
@@ -96,17 +96,17 @@ def run_flow(silo, duration, overlaps=False, check_every=0.05, no_exit_time=2.0)
 
 
 def _auto_kn_silo(count):
-    """The section-2 silo with k_n = "auto" — through a scene's ``model.kn`` (silo_job), else
+    """The section-2 silo with k_n = "auto" — through a scene's ``model.kn`` (studies.scene_run), else
     ``ContactModel(kn="auto")`` — or None with the reason it is not accepted."""
     from ..io.scene_file import resolve_scene
-    from ..silo_job import build_silo
+    from ..studies.scene_run import build_silo
 
     scene = {"silo": {**DISK_SILO, "height": 40.0},
              "grains": {"count": count, "diameter": 1.0, "dispersion": 0.1, "shape": "disk"},
              "model": {**SILO_MODEL, "kn": "auto"}, "run": {"seed": 1, "reinject": True}}
     try:
         silo = build_silo(resolve_scene(scene))
-        return silo, "accepted through a scene's model.kn = \"auto\" (silo_job.build_silo)"
+        return silo, "accepted through a scene's model.kn = \"auto\" (studies.scene_run.build_silo)"
     except (SpheropolyError, TypeError, ValueError) as exc:
         scene_error = str(exc).splitlines()[0][:100]
     try:

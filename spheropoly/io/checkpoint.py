@@ -60,7 +60,7 @@ CLASSES = frozenset({
     "spheropoly.studies.flow:FlowRules",
     "spheropoly.shapes.pipeline:Fidelity",
     "spheropoly.analysis.outlet_profile:OutletProfile",
-    "spheropoly.silo_job:_RunState",
+    "spheropoly.studies.scene_run:_RunState",
 })
 
 
@@ -292,18 +292,33 @@ def legacy_hint(folder):
             "only for files you made), then continue")
 
 
+#: modules renamed since pickled checkpoints were written: old name → new name
+RENAMED = {"spheropoly.silo_job": "spheropoly.studies.scene_run",
+           "spheropoly.studies.silo_comparison": "spheropoly.studies.shape_comparison",
+           "spheropoly.analysis.flow": "spheropoly.analysis.flow_rate"}
+
+
+def _renamed_unpickler():
+    import pickle
+
+    class Renamed(pickle.Unpickler):
+        def find_class(self, module, name):
+            return super().find_class(RENAMED.get(module, module), name)
+
+    return Renamed
+
+
 def convert(folder):
     """Convert the pickled checkpoint of ``folder`` (``checkpoint.pkl``) to ``checkpoint.npz``;
     returns the new file's path. The pickle is kept (renamed ``checkpoint.pkl.converted``)."""
-    import pickle
-
     folder = Path(folder)
     old = folder / LEGACY_NAME
     if not old.is_file():
         raise CheckpointError(f"{folder}: no {LEGACY_NAME} to convert")
     try:
         with open(old, "rb") as f:
-            blob = pickle.load(f)  # explicit: the user asked to convert their own file
+            # explicit: the user asked to convert their own file
+            blob = _renamed_unpickler()(f).load()
     except Exception as exc:  # noqa: BLE001 — a truncated or foreign file: one clear line
         raise CheckpointError(f"{old}: not a readable pickled checkpoint "
                               f"({type(exc).__name__})") from None

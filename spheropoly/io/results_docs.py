@@ -32,7 +32,7 @@ KEPT = ("aggregate.csv", "runs.csv", "beverloo.json", "beverloo.csv", "beverloo.
         "outlet.json", "outlet.csv", "outlet.png", "mean_avalanche.png", "mean_avalanche.csv",
         "ccdf.png", "ccdf.csv", "jamming.png", "jamming.csv", "clogging.json", "provenance.json",
         "shape_series.json", "shape_series.csv", "shape_series.png", "janssen.json", "janssen.png", "janssen.csv",
-        "stress_profile.csv")
+        "stress_profile.csv", "table.csv")
 
 _BLOCK = re.compile(r"(<!-- results: (?P<key>[\w./:-]+) -->\n)(?P<body>.*?)(<!-- /results -->)",
                     re.S)
@@ -262,7 +262,21 @@ def _shape_series(folder):
 
 
 #: table name -> function(folder of the study) -> markdown text
-RENDERERS = {"provenance": _provenance, "flow-points": _flow_points, "flow-fits": _flow_fits,
+def _main_job(folder):
+    """The main job's table (``spheropoly silo``): per shape and outlet ⟨s⟩, J_10, the flow
+    rate between clogs and the wall time per clog."""
+    rows = _load(folder, "table.csv")
+    out = ["| shape | outlet D | clogs | ⟨s⟩ ± error | J_10 | flow rate [grains/time] | "
+           "wall s / clog |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['shape']} | {_num(r['outlet'], 'g')} | {r['clogs']} | "
+                   f"{_pm(r['mean_avalanche'], r['mean_avalanche_error'], '.3g')} | "
+                   f"{_num(r['J_10'], '.2f')} | {_pm(r['flow_rate'], r['flow_rate_error'])} | "
+                   f"{_num(r['wall_seconds_per_clog'], '.2g')} |")
+    return "\n".join(out) + "\n"
+
+
+RENDERERS = {"main-job": _main_job, "provenance": _provenance, "flow-points": _flow_points, "flow-fits": _flow_fits,
              "outlet": _flow_outlet, "clog-points": _clog_points, "clog-laws": _clog_laws,
              "janssen": _janssen, "shape-series": _shape_series}
 

@@ -57,7 +57,7 @@ from ..io.room import ensure_room
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import resolve_scene
 from ..io.trajectory import TrajectoryWriter
-from ..silo_job import build_silo, geometry_attrs
+from .scene_run import build_silo, geometry_attrs
 
 __all__ = ["CHECKPOINT", "ClogRules", "fixed_rules", "run_campaign"]
 

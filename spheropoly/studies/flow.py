@@ -10,8 +10,8 @@ wide with its grain count scaled by the width (``mankoc_width``). With ``restart
 is that of the flowing periods (grains that clog easily — cows below ~10 d — still give a
 rate), and the grains at the outlet are sampled for the outlet profiles
 (spheropoly.studies.outlet_study); with ``restart = "none"`` the run ends at a permanent clog
-and is a full run directory (spheropoly.silo_job.run_silo: trajectory, wall loads). The
-steady flow rate comes from spheropoly.analysis.flow (MSER-5 cut of the start-up, blocking
+and is a full run directory (spheropoly.studies.scene_run.run_silo: trajectory, wall loads). The
+steady flow rate comes from spheropoly.analysis.flow_rate (MSER-5 cut of the start-up, blocking
 error of the intervals, pooled over the flowing periods). Seeds of a state point are pooled
 by their inverse-variance weighted mean, the error widened by the Birge ratio where they
 scatter more than their errors say; a point without a rate keeps its row with the reason, and
@@ -33,12 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.flow import periods_flow_rate
+from ..analysis.flow_rate import periods_flow_rate
 from ..analysis.flow_laws import FORMULAS, LAWS, fit_flow_law
 from ..analysis.outlet_profile import OutletProfile
 from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
-from ..silo_job import build_silo, run_silo
+from .scene_run import build_silo, run_silo
 from .campaign import ClogRules, run_campaign
 
 __all__ = ["FLOW_LAWS", "FlowRules", "aggregate_flow", "beverloo_report", "fit_label", "flow_row",
@@ -137,7 +137,7 @@ def _flow_with_restarts(scene, run_dir, rules):
     """A campaign that runs for ``duration`` whatever the clogs — and, with a target error,
     on until its rate is known that well (each extension continues from the checkpoint, to
     the length the measured error asks for) — then the rate of its flowing periods
-    (analysis.flow.periods_flow_rate) and the outlet profiles over the same window."""
+    (analysis.flow_rate.periods_flow_rate) and the outlet profiles over the same window."""
     length, extensions = rules.duration, 0
     while True:
         # resume=True from the first call: a run interrupted (a worker lost, a node down)

@@ -34,7 +34,7 @@ from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import read_toml, resolve_scene
 from ..io.trajectory import frame_of
-from ..silo_job import build_silo
+from .scene_run import build_silo
 
 __all__ = ["load_janssen", "run_janssen"]
 

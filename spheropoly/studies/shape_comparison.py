@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import resolve_scene
-from ..silo_job import build_silo, check_shapes_exist
+from .scene_run import build_silo, check_shapes_exist
 from .campaign import ClogRules
 from .sweep import JAMMING_N, expand, run_name, run_points
 
@@ -143,10 +143,15 @@ def run_comparison(out, *, shapes=("disk", "cow"), outlets=DEFAULT_OUTLETS, clog
         times, clog_times, end = _exits(folder)
         curves.append({"shape": row["shape"], "outlet": row["outlet"], "color": colour,
                        "times": times, "clogs": clog_times, "end": end})
+    ran = {}  # per shape: the stiffness and time step its campaigns ran with (resolved)
+    for (label, point), row in zip(points, rows):
+        summary = json.loads((out / "runs" / run_name(label, point, rules)
+                              / "campaign.json").read_text())
+        ran.setdefault(row["shape"], (summary["kn"], summary["dt"]))
     save_clog_snapshots(panels, out / "clogs.png")
     save_campaign_discharge(curves, out / "discharge.png")
     movies = _movies(out, points, rules, settings, progress)
-    text = _write_table(out, aggregate, scene, rules, movies)
+    text = _write_table(out, aggregate, scene, rules, movies, ran)
     return aggregate, text
 
 
@@ -200,7 +205,22 @@ def _exits(folder):
     return times, clogs[:, 0], end
 
 
-def _write_table(out, aggregate, scene, rules, movies=()):
+def _settings_line(scene, rules, ran):
+    """Which settings the campaigns ran with: the contact model, and per shape k_n and Δt
+    as they were resolved ("auto" as the number it became), the Δt factor, sleep_after."""
+    m, run = scene.get("model", {}), scene.get("run", {})
+    per_shape = "; ".join(f"{shape}: k_n = {kn:.3g}, Δt = {dt:.3g}"
+                          for shape, (kn, dt) in ran.items())
+    kn_rule = (f"k_n = auto at {m.get('overlap', 0.005):g} static overlap"
+               if m.get("kn") == "auto" else "k_n given")
+    return (f"Settings: {m.get('normal', 'spring-dashpot')}, restitution "
+            f"{m.get('restitution', 0.5):g}, {m.get('tangential', 'cundall-strack')} friction "
+            f"μ = {m.get('mu', 0.5):g}, {run.get('integrator', 'verlet')}; {per_shape} "
+            f"({kn_rule}, Δt = {run.get('dt_factor', 1.0):g} × auto); sleep_after = "
+            f"{getattr(rules, 'sleep_after', 0.0):g} (the levers: docs/benchmarks.md).\n\n")
+
+
+def _write_table(out, aggregate, scene, rules, movies=(), ran=None):
     fields = ["shape", "outlet", "clogs", "mean_avalanche", "mean_avalanche_error",
               *[f"J_{n}{x}" for n in JAMMING_N for x in ("", "_low", "_high")],
               "flow_rate", "flow_rate_error", "temporary_clogs", "wall_seconds_per_clog"]
@@ -224,7 +244,8 @@ def _write_table(out, aggregate, scene, rules, movies=()):
               f"an exit or {rules.rest_time:g} at rest; each is followed by a local restart "
               "(the arch region lifted to the top). ⟨s⟩: grains out between two permanent "
               "clogs; J_N = P(s < N).\n\n")
-    text = header + "\n".join(lines) + "\n"
+    settings = _settings_line(scene, rules, ran) if ran else ""
+    text = header + settings + "\n".join(lines) + "\n"
     write_text_atomic(out / "table.md", text + "\n![first clogs](clogs.png)\n\n"
                       "![discharge](discharge.png)\n\n![avalanche CCDFs](ccdf.png)\n\n"
                       "![mean avalanche](mean_avalanche.png)\n\n"

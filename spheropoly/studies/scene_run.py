@@ -1,6 +1,6 @@
-"""Silo jobs: run one scene into a run directory, and the disk-vs-shape comparison.
+"""One scene into a run directory: fill, discharge, frames, exits, checkpoints, the summary.
 
-This sits at the top layer (with analysis, viz and the CLI): it builds a
+A study of one run (layer 4, docs/architecture.md): it builds a
 :class:`~spheropoly.scenes.silo.Silo` from a resolved scene dict, runs filling and discharge
 with a progress bar, writes the run directory as it goes, and analyses the exits.
 """
@@ -13,16 +13,16 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .analysis.discharge import avalanche_sizes, clogs, flow_rate
-from .analysis.flow import steady_flow
-from .errors import ConfigError
-from .io import checkpoint as checkpoint_file
-from .io.run_dir import RunDirectory
-from .io.scene_file import dump_scene, resolve_scene
-from .model import model_from_section
-from .scenes.silo import GrainMix, Silo, SiloGeometry, auto_stiffness
-from .shapes import load
+from .. import __version__
+from ..analysis.discharge import avalanche_sizes, clogs, flow_rate
+from ..analysis.flow_rate import steady_flow
+from ..errors import ConfigError
+from ..io import checkpoint as checkpoint_file
+from ..io.run_dir import RunDirectory
+from ..io.scene_file import dump_scene, resolve_scene
+from ..model import model_from_section
+from ..scenes.silo import GrainMix, Silo, SiloGeometry, auto_stiffness
+from ..shapes import load
 
 __all__ = ["CHECKPOINT", "DEFAULT_SILO", "build_silo", "run_silo"]
 
