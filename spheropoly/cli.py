@@ -68,7 +68,7 @@ def _cmd_shape_show(args):
 
 
 def _cmd_checkpoint_convert(args):
-    from .io.checkpoint import LEGACY_NAME, convert
+    from .studies.checkpoint import LEGACY_NAME, convert
 
     folders = []
     for given in args.folders:

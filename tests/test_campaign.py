@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from spheropoly.errors import ConfigError
-from spheropoly.io import checkpoint
+from spheropoly.studies import checkpoint
 from spheropoly.studies.campaign import ClogRules, run_campaign
 
 NARROW = {"silo": {"width": 12.0, "height": 30.0, "outlet": 2.5},

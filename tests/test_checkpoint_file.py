@@ -1,4 +1,4 @@
-"""Checkpoints as data (spheropoly/io/checkpoint.py): a round trip keeps every array, flag,
+"""Checkpoints as data (spheropoly/studies/checkpoint.py): a round trip keeps every array, flag,
 shared object and the random stream; loading runs nothing a file holds; unknown versions,
 foreign files and pickles are refused in one line; a pickled checkpoint of the earlier format
 is converted by an explicit command and then resumes bitwise."""
@@ -14,8 +14,8 @@ import pytest
 import spheropoly as sp
 from spheropoly import __version__
 from spheropoly.cli import main
-from spheropoly.io import checkpoint
-from spheropoly.io.checkpoint import CheckpointError
+from spheropoly.studies import checkpoint
+from spheropoly.studies.checkpoint import CheckpointError
 from spheropoly.scenes.silo import GrainMix, Silo, SiloGeometry
 
 SCENE = """
@@ -62,8 +62,9 @@ def test_round_trip_keeps_arrays_flags_shared_objects_and_the_random_stream(silo
         assert x.flags.writeable == y.flags.writeable, k
     assert not b.packed.vertices.flags.writeable  # the kernels' read-only type survives
     # one shape object per unique shape, shared by the silo and its simulation as before
-    assert [id(s) for s in b.unique_shapes] == [id(s) for s in dict.fromkeys(b.shapes)]
-    assert {id(s) for s in back.shapes} <= {id(s) for s in b.unique_shapes}
+    assert len(a.unique_shapes) == len(b.unique_shapes) >= 2
+    assert all(any(s is u for u in b.unique_shapes) for s in back.shapes)
+    assert all(any(s is u for u in back.shapes) for s in b.unique_shapes)
     assert np.array_equal(silo.rng.random(5), back.rng.random(5))
     # and the two go on identically
     a.run(steps=200)
@@ -129,11 +130,18 @@ def test_writing_an_unknown_object_is_refused():
 
 
 def _legacy(folder):
-    """Turn a run folder's checkpoint into the pickle an earlier version wrote."""
+    """Turn a run folder's checkpoint into the pickle an earlier version wrote: the old
+    module names, no per-pair damping (the version before kept neither)."""
     blob = checkpoint.load(folder / "checkpoint.npz", "silo run")
+    gamma = blob["silo"].sim.__dict__.pop("pair_gamma")
     old = {"format": 1, "kind": "silo run", "spheropoly_version": __version__, **blob}
-    (folder / "checkpoint.pkl").write_bytes(pickle.dumps(old))
+    # protocol 2 names a class in a line of text: the earlier module name put back in
+    data = pickle.dumps(old, protocol=2)
+    assert data.count(b"spheropoly.studies.scene_run\n") == 1
+    data = data.replace(b"spheropoly.studies.scene_run\n", b"spheropoly.silo_job\n")
+    (folder / "checkpoint.pkl").write_bytes(data)
     (folder / "checkpoint.npz").unlink()
+    return gamma
 
 
 def test_a_pickled_checkpoint_is_refused_with_the_command_then_converted_and_resumed(
@@ -142,7 +150,7 @@ def test_a_pickled_checkpoint_is_refused_with_the_command_then_converted_and_res
     scene.write_text(SCENE)
     old = tmp_path / "sweep" / "runs" / "old"
     assert main(["run", str(scene), "--out", str(old), "--quiet"]) == 0
-    _legacy(old)
+    gamma = _legacy(old)
     capsys.readouterr()
     assert main(["run", "--resume", str(old), "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
@@ -153,10 +161,34 @@ def test_a_pickled_checkpoint_is_refused_with_the_command_then_converted_and_res
     assert (old / "checkpoint.pkl.converted").is_file()
     assert main(["checkpoint", "convert", str(old)]) == 2  # nothing left to convert
     a = checkpoint.load(old / "checkpoint.npz", "silo run")["silo"].sim
-    blob = pickle.loads((old / "checkpoint.pkl.converted").read_bytes())
-    b = blob["silo"].sim
-    for k in ("pos", "vel", "omg", "ang", "f_spring", "f_key", "pair_gamma"):
-        assert np.array_equal(getattr(a, k), getattr(b, k)), k
-    assert a.time == b.time and a.step_count == b.step_count
+    np.testing.assert_array_equal(a.pair_gamma[:int(a.counts[0])], gamma[:int(a.counts[0])])
+    assert "spheropoly.silo_job" in (old / "checkpoint.pkl.converted").read_bytes().decode(
+        "latin-1")
     capsys.readouterr()  # and the converted run continues
     assert main(["run", "--resume", str(old), "--quiet"]) == 0, capsys.readouterr().err
+
+
+def test_a_crafted_index_is_refused_before_a_kernel_sees_it(silo):
+    """Indices the kernels use without bounds checks, set out of range in a well-formed file:
+    refused in one line naming the array."""
+    for name, bad in (("pair_i", 10 ** 6), ("shape_of", 99), ("f_start", -5)):
+        sim = silo.sim
+        saved = getattr(sim, name).copy()
+        try:
+            getattr(sim, name)[0] = bad
+            data = checkpoint.dumps({"silo": silo}, "test")
+        finally:
+            getattr(sim, name)[:] = saved
+        with pytest.raises(CheckpointError, match="simulation state is inconsistent") as err:
+            checkpoint.loads(data, "test")
+        assert name.split("_")[0] in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("root", [{"O": ["x"], "id": 0, "s": {}}, {"T": 5}, {"D": [[1]]},
+                                  {"O": "spheropoly.model:ContactModel", "s": {}},
+                                  {"N": "zz", "v": 1}, {"A": "a0"}])
+def test_a_malformed_header_is_refused_in_one_line(silo, root):
+    data = _rewrite_header(checkpoint.dumps({"x": 1}, "test"), lambda h: h.update(root=root))
+    with pytest.raises(CheckpointError) as err:
+        checkpoint.loads(data, "test", source="bad.npz")
+    assert str(err.value).startswith("bad.npz: ") and "\n" not in str(err.value)

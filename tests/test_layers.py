@@ -1,5 +1,5 @@
 """Layers import downward only (docs/architecture.md): shapes < kernels < simulation, scenes,
-io < analysis, viz, silo jobs < studies < cli."""
+io < analysis, viz < studies (with bench_report) < cli."""
 
 import ast
 from pathlib import Path

@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 
 from spheropoly.cli import main
-from spheropoly.io import checkpoint
+from spheropoly.studies import checkpoint
 from spheropoly.io.trajectory import complete_frames
 
 SCENE = """

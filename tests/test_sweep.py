@@ -425,3 +425,18 @@ def test_the_paper_size_clogging_study_at_smoke_size(tmp_path):
     record = json.loads((out / "provenance.json").read_text())
     assert record["invocations"][0]["command"].startswith(f"spheropoly sweep {path}")
     assert record["runs"] == 4
+
+
+def test_a_key_with_one_value_per_shape_names_no_curve():
+    """A stiffness given per shape (every [[grid]] table names it, one value each) does not
+    split the shape's curve; friction that varies within a shape does."""
+    from spheropoly.studies.sweep import curve_keys, series_label
+
+    rows = [{"shape": s, "outlet": d, "kn": kn, "mu": mu}
+            for s, kn in (("disk", "auto"), ("cow", 1e6)) for d in (3.0, 4.0)
+            for mu in ((0.1, 0.5) if s == "disk" else (0.5,))]
+    keys = curve_keys(rows, ["shape", "outlet", "kn", "mu"])
+    assert keys == ["shape", "outlet", "mu"]
+    assert {series_label(r, keys) for r in rows} == {"disk, mu = 0.1", "disk, mu = 0.5",
+                                                      "cow, mu = 0.5"}
+    assert curve_keys(rows, ["shape", "outlet", "kn"]) == ["shape", "outlet"]

@@ -35,7 +35,7 @@ import numpy as np
 from common import WORK, foreign_load
 
 from spheropoly.analysis.clogging import mean_avalanche
-from spheropoly.io import checkpoint
+from spheropoly.studies import checkpoint
 from spheropoly.scenes.silo import free_spots
 
 G = 9.81

@@ -96,8 +96,9 @@ def run_flow(silo, duration, overlaps=False, check_every=0.05, no_exit_time=2.0)
 
 
 def _auto_kn_silo(count):
-    """The section-2 silo with k_n = "auto" — through a scene's ``model.kn`` (studies.scene_run), else
-    ``ContactModel(kn="auto")`` — or None with the reason it is not accepted."""
+    """The section-2 silo with k_n = "auto" — through a scene's ``model.kn``
+    (studies.scene_run), else ``ContactModel(kn="auto")`` — or None with the reason it is not
+    accepted."""
     from ..io.scene_file import resolve_scene
     from ..studies.scene_run import build_silo
 

@@ -43,9 +43,9 @@ def collect(study_dir, name, results_dir="docs/results"):
     paths copied. Nothing is copied when the study has no provenance.json (no command to cite)."""
     src = Path(study_dir)
     if not (src / "provenance.json").is_file():
-        raise ConfigError(f"{src}: no provenance.json; run the study with `spheropoly sweep` or "
-                          "`spheropoly janssen` (they record the command and its wall time) "
-                          "before collecting it")
+        raise ConfigError(f"{src}: no provenance.json; run the study with `spheropoly sweep`, "
+                          "`spheropoly janssen` or `spheropoly silo` (they record the command "
+                          "and its wall time) before collecting it")
     dest = Path(results_dir) / name
     dest.mkdir(parents=True, exist_ok=True)
     copied = []
@@ -276,8 +276,8 @@ def _main_job(folder):
     return "\n".join(out) + "\n"
 
 
-RENDERERS = {"main-job": _main_job, "provenance": _provenance, "flow-points": _flow_points, "flow-fits": _flow_fits,
-             "outlet": _flow_outlet, "clog-points": _clog_points, "clog-laws": _clog_laws,
+RENDERERS = {"main-job": _main_job, "provenance": _provenance, "flow-points": _flow_points,
+             "flow-fits": _flow_fits, "outlet": _flow_outlet, "clog-points": _clog_points, "clog-laws": _clog_laws,
              "janssen": _janssen, "shape-series": _shape_series}
 
 

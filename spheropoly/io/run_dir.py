@@ -12,7 +12,7 @@ Layout::
     DIR/exits.csv        time,grain,shape,vx,vy  (time since the gate opened)
     DIR/summary.json     version, seed, model, dt, kernel choice, timings, accounting, results
     DIR/checkpoint.npz   the state to continue from (``spheropoly run --resume DIR``; data,
-                         not a pickle: spheropoly.io.checkpoint)
+                         not a pickle: spheropoly.studies.checkpoint)
 
 A frame is complete when its time is written (time is written last, its fill value is NaN):
 a run killed in the middle of a frame leaves that frame's time NaN and every earlier frame
@@ -43,6 +43,9 @@ class RunDirectory:
     def __init__(self, path, overwrite=False):
         self.path = self.check_free(path, overwrite)
         self.path.mkdir(parents=True, exist_ok=True)
+        # an overwritten folder keeps no pickled checkpoint of an earlier version: a later
+        # `spheropoly checkpoint convert` must not bring its old state back
+        (self.path / "checkpoint.pkl").unlink(missing_ok=True)
         self._h5 = None
         self._exits = None
         self.resume = f"`spheropoly run --resume {self.path}`"

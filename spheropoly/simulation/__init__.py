@@ -7,7 +7,7 @@ kernels' stop codes into exceptions that name the grains, the step and the likel
 
 The class is put together from one module per concern (``core``: the constructor;
 ``building``, ``checks``, ``arrays``: a scene and its arrays; ``stepping``: kernel calls and
-stop codes; ``reading``: the state and diagnostics); a checkpoint (spheropoly.io.checkpoint)
+stop codes; ``reading``: the state and diagnostics); a checkpoint (spheropoly.studies.checkpoint)
 names it ``spheropoly.simulation:Simulation``, wherever its code lives.
 """
 

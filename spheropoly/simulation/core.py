@@ -14,11 +14,12 @@ from ..model import ContactModel
 from ..thread_tuner import ThreadTuner
 from .arrays import _vec2
 from .building import SceneBuilding
+from .loaded import LoadedStateCheck
 from .reading import StateReading
 from .stepping import INTEGRATORS, Stepping
 
 
-class Simulation(SceneBuilding, Stepping, StateReading):
+class Simulation(SceneBuilding, Stepping, StateReading, LoadedStateCheck):
     """A 2D DEM simulation of spheropolygon grains and fixed walls.
 
     Args:
@@ -108,17 +109,20 @@ class Simulation(SceneBuilding, Stepping, StateReading):
             self.tuner = ThreadTuner("auto")
         if "dt_factor" not in state:
             self.dt_factor = 1.0
-        if state.get("_built") and "pair_gamma" not in state:
-            # before the damping was kept per pair (kernels.contact.pair_damping)
-            self.pair_gamma = np.zeros(len(self.pair_i))
-            pair_damping(int(self.counts[0]), self.pair_i, self.pair_j, self.pair_kind,
-                         self.inv_mass, self.model.params(), self.wall_model.params(),
-                         self.pair_gamma)
         if "g_energy" not in state and "ledger" in state:
             # before the per-grain ledger: the old totals, carried as they were
             self.g_energy = np.zeros((len(self.pos), 2))
             self.g_energy[:1, 1] = self.ledger[1]
+        old_damping = state.get("_built") and "pair_gamma" not in state
+        if old_damping:  # before the damping was kept per pair (kernels.contact.pair_damping)
+            self.pair_gamma = np.zeros(len(self.pair_i))
+        # a state from a file: sizes and index ranges checked before a kernel indexes them
+        self._check_loaded_state()
+        if old_damping:
+            pair_damping(int(self.counts[0]), self.pair_i, self.pair_j, self.pair_kind,
+                         self.inv_mass, self.model.params(), self.wall_model.params(),
+                         self.pair_gamma)
 
 
-# pickles (checkpoints) name the class where users import it, whichever module holds its code
+# checkpoints (and pickles) name the class where users import it, whichever module holds its code
 Simulation.__module__ = "spheropoly.simulation"

@@ -30,7 +30,7 @@ come, each file replaced atomically, so a killed campaign keeps every finished a
   velocities, spins, contact springs and neighbour lists, time, exit events, the random
   state, the reinjection and lift bookkeeping) and the campaign's counters; written after
   each clog, every ``checkpoint_seconds`` of wall time and at the end. Data, not a pickle
-  (spheropoly.io.checkpoint): loading one runs nothing it holds.
+  (spheropoly.studies.checkpoint): loading one runs nothing it holds.
 
 ``run_campaign(..., resume=True)`` continues from the checkpoint, to more clogs or a longer
 ``max_time`` if asked; with the same numba thread count the continued campaign is bitwise the
@@ -52,7 +52,7 @@ from .. import __version__
 from ..analysis.clogging import JAMMING_N, jamming_probability, mean_avalanche, pooled_flow_rate
 from ..analysis.outlet_profile import OutletProfile
 from ..errors import ConfigError
-from ..io import checkpoint as checkpoint_file
+from . import checkpoint as checkpoint_file
 from ..io.room import ensure_room
 from ..io.run_dir import write_csv_atomic, write_text_atomic
 from ..io.scene_file import resolve_scene
@@ -197,7 +197,8 @@ def run_campaign(scene, out_dir, rules=None, *, progress=False, overwrite=False,
         silo = build_silo(scene)  # validates the whole scene before anything is written
         out.mkdir(parents=True, exist_ok=True)
         for stale in ("avalanches.csv", "exits.csv", "campaign.json", "first_clog.npz",
-                      "trajectory.h5", "outlet_profile.npz", CHECKPOINT):
+                      "trajectory.h5", "outlet_profile.npz", CHECKPOINT,
+                      checkpoint_file.LEGACY_NAME):
             (out / stale).unlink(missing_ok=True)
         state = _Progress()
         if outlet_profile:

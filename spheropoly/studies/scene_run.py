@@ -17,7 +17,7 @@ from .. import __version__
 from ..analysis.discharge import avalanche_sizes, clogs, flow_rate
 from ..analysis.flow_rate import steady_flow
 from ..errors import ConfigError
-from ..io import checkpoint as checkpoint_file
+from . import checkpoint as checkpoint_file
 from ..io.run_dir import RunDirectory
 from ..io.scene_file import dump_scene, resolve_scene
 from ..model import model_from_section
@@ -26,7 +26,8 @@ from ..shapes import load
 
 __all__ = ["CHECKPOINT", "DEFAULT_SILO", "build_silo", "run_silo"]
 
-#: A run directory's checkpoint (the silo and the run's counters as data: spheropoly.io.checkpoint).
+#: A run directory's checkpoint: the silo and the run's counters as data
+#: (spheropoly.studies.checkpoint).
 CHECKPOINT = checkpoint_file.NAME
 
 #: The embedded default of ``spheropoly silo`` (one dict per TOML section).

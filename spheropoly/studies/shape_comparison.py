@@ -151,7 +151,7 @@ def run_comparison(out, *, shapes=("disk", "cow"), outlets=DEFAULT_OUTLETS, clog
     save_clog_snapshots(panels, out / "clogs.png")
     save_campaign_discharge(curves, out / "discharge.png")
     movies = _movies(out, points, rules, settings, progress)
-    text = _write_table(out, aggregate, scene, rules, movies, ran)
+    text = _write_table(out, aggregate, scene, rules, movies, ran, resolved=points[0][1])
     return aggregate, text
 
 
@@ -205,22 +205,25 @@ def _exits(folder):
     return times, clogs[:, 0], end
 
 
-def _settings_line(scene, rules, ran):
-    """Which settings the campaigns ran with: the contact model, and per shape k_n and Δt
-    as they were resolved ("auto" as the number it became), the Δt factor, sleep_after."""
-    m, run = scene.get("model", {}), scene.get("run", {})
+def _settings_line(resolved, rules, ran):
+    """Which settings the campaigns ran with, from a point's resolved scene: the contact model,
+    per shape k_n and Δt as they became (campaign.json), the rules for Δt and k_n, and
+    sleep_after."""
+    m, run = resolved["model"], resolved["run"]
     per_shape = "; ".join(f"{shape}: k_n = {kn:.3g}, Δt = {dt:.3g}"
                           for shape, (kn, dt) in ran.items())
+    law = ", ".join(f"{k} {m[k]:g}" for k in ("restitution", "gamma_n", "mu")
+                    if isinstance(m.get(k), (int, float)))
     kn_rule = (f"k_n = auto at {m.get('overlap', 0.005):g} static overlap"
                if m.get("kn") == "auto" else "k_n given")
-    return (f"Settings: {m.get('normal', 'spring-dashpot')}, restitution "
-            f"{m.get('restitution', 0.5):g}, {m.get('tangential', 'cundall-strack')} friction "
-            f"μ = {m.get('mu', 0.5):g}, {run.get('integrator', 'verlet')}; {per_shape} "
-            f"({kn_rule}, Δt = {run.get('dt_factor', 1.0):g} × auto); sleep_after = "
+    dt_rule = (f"Δt = {run.get('dt_factor', 1.0):g} × auto" if run.get("dt") == "auto"
+               else "Δt given")
+    return (f"Settings: {m['normal']} + {m['tangential']} ({law}), {run['integrator']}; "
+            f"{per_shape} ({kn_rule}, {dt_rule}); sleep_after = "
             f"{getattr(rules, 'sleep_after', 0.0):g} (the levers: docs/benchmarks.md).\n\n")
 
 
-def _write_table(out, aggregate, scene, rules, movies=(), ran=None):
+def _write_table(out, aggregate, scene, rules, movies=(), ran=None, resolved=None):
     fields = ["shape", "outlet", "clogs", "mean_avalanche", "mean_avalanche_error",
               *[f"J_{n}{x}" for n in JAMMING_N for x in ("", "_low", "_high")],
               "flow_rate", "flow_rate_error", "temporary_clogs", "wall_seconds_per_clog"]
@@ -244,7 +247,7 @@ def _write_table(out, aggregate, scene, rules, movies=(), ran=None):
               f"an exit or {rules.rest_time:g} at rest; each is followed by a local restart "
               "(the arch region lifted to the top). ⟨s⟩: grains out between two permanent "
               "clogs; J_N = P(s < N).\n\n")
-    settings = _settings_line(scene, rules, ran) if ran else ""
+    settings = _settings_line(resolved, rules, ran) if ran and resolved else ""
     text = header + settings + "\n".join(lines) + "\n"
     write_text_atomic(out / "table.md", text + "\n![first clogs](clogs.png)\n\n"
                       "![discharge](discharge.png)\n\n![avalanche CCDFs](ccdf.png)\n\n"

@@ -405,16 +405,27 @@ def series_label(row, keys):
     return ", ".join([str(row["shape"])] + extra)
 
 
+def curve_keys(rows, keys):
+    """The keys that name a state point's curve: its shape and the grid keys that tell one
+    shape's curves apart. A key with one value per shape (a stiffness given per shape) names
+    no curve: ``"cow"``, not ``"cow, kn = 1e+06"``."""
+    shapes = {r["shape"] for r in rows}
+    return ["shape", "outlet"] + [
+        k for k in keys if k not in ("shape", "outlet")
+        and any(len({json.dumps(r[k], default=str) for r in rows if r["shape"] == shape}) > 1
+                for shape in shapes)]
+
+
 def _aggregate(rows, grid_keys, out, flow=False):
     keys = [k.partition(".")[2] for k in grid_keys if k != "run.seed"] or ["outlet"]
     if "shape" not in keys:
         keys.insert(0, "shape")
     if "outlet" not in keys:
         keys.insert(1, "outlet")
+    splitting = curve_keys(rows, keys)
     groups = {}
     for row in rows:
-        # the curve a point belongs to: its shape and any grid key besides the outlet
-        row["series"] = series_label(row, keys)
+        row["series"] = series_label(row, splitting)
         # a flow study keeps every point, also one whose runs all failed: its row says why
         if row["status"] == "done" or flow:
             groups.setdefault(tuple(row[k] for k in keys), []).append(row)

@@ -57,8 +57,8 @@ def _pile_top(snapshot):
 
 
 def save_snapshots(results, path):
-    """Side-by-side snapshots of several silos (one result dict each, see spheropoly.studies.scene_run), on the
-    same scale."""
+    """Side-by-side snapshots of several silos (one result dict each, see
+    spheropoly.studies.scene_run), on the same scale."""
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 6.5), squeeze=False)
     top = max(_pile_top(r["snapshot"]) for r in results)
     for k, (ax, r) in enumerate(zip(axes[0], results)):

@@ -8,14 +8,19 @@ run's progress — so that a run continues bitwise as if uninterrupted. It is wr
   no object arrays);
 * everything else is described by one JSON document (member ``header``): numbers, strings,
   lists, tuples, dicts, numpy scalars, paths, a numpy random generator (its bit generator's
-  name and state), shapely geometries (as their exact WKB bytes), and objects of the classes listed in :data:`CLASSES` only — each as its
-  class name and its attributes. Loading creates those classes' instances without calling
-  their constructors and sets their attributes (or calls their ``__setstate__``); nothing in
-  the file is run, and a class not in the list is refused.
+  name and state), shapely geometries (as their exact WKB bytes), and objects of the classes
+  listed in :data:`CLASSES` only — each as its class name and its attributes. Loading creates
+  those classes' instances without calling their constructors and sets their attributes (or
+  calls their ``__setstate__``); nothing in the file is run, and a class not in the list is
+  refused.
 
 Objects and arrays referenced twice are stored once and come back shared (a simulation knows
 its unique shapes by identity). Arrays keep their read-only flag (numba compiles one kernel
 per array type, and a read-only array is another type).
+
+Loading checks what the kernels will index without bounds checks — the simulation's list
+sizes, counts and index ranges (``Simulation.__setstate__``) — and refuses an inconsistent
+file in one line, so a crafted file cannot make a kernel write outside its arrays.
 
 The header names the format and its version: an unknown version or a foreign file is refused
 in one line. The pickled checkpoints (``checkpoint.pkl``) of earlier versions are not read
@@ -32,7 +37,7 @@ from pathlib import Path, PurePath
 import numpy as np
 
 from ..errors import ConfigError
-from .run_dir import write_bytes_atomic
+from ..io.run_dir import write_bytes_atomic
 
 __all__ = ["CLASSES", "FORMAT", "LEGACY_NAME", "NAME", "VERSION", "CheckpointError",
            "convert", "dumps", "load", "loads", "save"]
@@ -87,6 +92,13 @@ def _state_of(x):
     return state
 
 
+def _same_arrays(items):
+    first = items[0]
+    return isinstance(first, np.ndarray) and all(
+        type(a) is np.ndarray and a.shape == first.shape and a.dtype == first.dtype
+        and a.flags.writeable for a in items)
+
+
 class _Writer:
     def __init__(self):
         self.arrays = {}
@@ -103,6 +115,8 @@ class _Writer:
         if isinstance(x, np.generic):
             return {"N": x.dtype.str, "v": x.item()}
         if isinstance(x, list):
+            if len(x) > 8 and _same_arrays(x):  # rows of one kind: one member, not thousands
+                return {"L": self._array(np.stack(x))}
             return [self.encode(v) for v in x]
         if isinstance(x, tuple):
             return {"T": [self.encode(v) for v in x]}
@@ -176,6 +190,8 @@ class _Reader:
             if x["R"] not in self.memo:
                 self.fail(f"reference {x['R']} before its object")
             return self.memo[x["R"]]
+        if "L" in x:
+            return list(self.decode(x["L"]).copy())
         if "T" in x:
             return tuple(self.decode(v) for v in x["T"])
         if "D" in x:
@@ -260,7 +276,8 @@ def loads(data, kind, source="checkpoint"):
     try:
         archive = np.load(io.BytesIO(data), allow_pickle=False)
         header = json.loads(str(archive["header"][()]))
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError,
+            RecursionError) as exc:
         raise CheckpointError(f"{source}: not a spheropoly checkpoint ({type(exc).__name__}); "
                               "delete it to start afresh") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
@@ -272,7 +289,16 @@ def loads(data, kind, source="checkpoint"):
     if header.get("kind") != kind:
         raise CheckpointError(f"{source}: a {header.get('kind')!r} checkpoint, not a {kind!r} one")
     with archive:
-        return _Reader(archive, source).decode(header["root"])
+        try:
+            return _Reader(archive, source).decode(header["root"])
+        except CheckpointError:
+            raise
+        except ConfigError as exc:  # a state's own check (Simulation: sizes, index ranges)
+            raise CheckpointError(f"{source}: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 — a malformed or crafted file: one line
+            raise CheckpointError(f"{source}: not a readable spheropoly checkpoint (its "
+                                  f"content is malformed: {type(exc).__name__}); delete it "
+                                  "to start afresh") from None
 
 
 def load(path, kind):
@@ -315,6 +341,9 @@ def convert(folder):
     old = folder / LEGACY_NAME
     if not old.is_file():
         raise CheckpointError(f"{folder}: no {LEGACY_NAME} to convert")
+    if (folder / NAME).exists():
+        raise CheckpointError(f"{folder}: holds both {LEGACY_NAME} and {NAME}; the {NAME} is "
+                              f"the newer state — delete the {LEGACY_NAME}")
     try:
         with open(old, "rb") as f:
             # explicit: the user asked to convert their own file

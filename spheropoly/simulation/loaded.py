@@ -1,0 +1,99 @@
+"""A saved state checked before a kernel sees it (part of :class:`Simulation`).
+
+The kernels index their arrays without bounds checks. A state read from a checkpoint file
+(spheropoly.studies.checkpoint) is data someone else may have written: before it is used,
+every array the kernels index must have the length the others imply and every index in it
+must lie in range — otherwise a crafted or damaged file could make a kernel read or write
+outside its arrays. One line names the first array that fails.
+"""
+
+import numpy as np
+
+from ..errors import ConfigError
+
+
+def _fail(what):
+    raise ConfigError(f"checkpoint: the simulation state is inconsistent ({what}); the file is "
+                      "damaged or was not written by spheropoly")
+
+
+def _length(name, a, n):
+    if not isinstance(a, np.ndarray) or len(a) != n:
+        _fail(f"{name} has {len(a) if hasattr(a, '__len__') else '?'} rows, {n} expected")
+
+
+def _within(name, a, lo, hi):
+    """Every value of ``a`` in [lo, hi)."""
+    a = np.asarray(a)
+    if a.size and (a.min() < lo or a.max() >= hi):
+        _fail(f"{name} holds values outside [{lo}, {hi})")
+
+
+class LoadedStateCheck:
+    """``_check_loaded_state``: sizes and index ranges of a built state's kernel arrays."""
+
+    def _check_loaded_state(self):
+        if not getattr(self, "_built", False):
+            return
+        n = len(self.pos)
+        for name in ("ang", "vel", "omg", "acc", "alp", "inv_mass", "inv_inertia", "active",
+                     "shape_of", "gvoff", "g_rot", "g_skin", "g_disp", "g_cross", "pos_ref",
+                     "ang_ref", "g_flag", "g_energy", "exited", "cell_next", "gear", "mass",
+                     "inertia"):
+            _length(name, getattr(self, name, None), n)
+        packed = self.packed
+        shapes, vertices = len(packed.counts), len(packed.vertices)
+        _length("packed offsets", packed.offsets, shapes)
+        _within("packed offsets + counts", packed.offsets + packed.counts, 1, vertices + 1)
+        _length("edge lengths", self.edge_inv_len2, vertices)
+        _within("shape_of", self.shape_of, 0, shapes)
+        _within("world vertices of the grains", self.gvoff + packed.counts[self.shape_of], 1,
+                len(self.wv) + 1)
+        _within("gvoff", self.gvoff, 0, len(self.wv))
+        walls = len(self.wall_r)
+        for name in ("wall_a", "wall_b", "walls", "wall_on"):
+            _length(name, getattr(self, name), walls)
+        pairs, features = len(self.pair_i), len(self.f_side)
+        for name in ("pair_j", "pair_kind", "pair_out", "pair_gamma", "staging"):
+            if name != "staging":
+                _length(name, getattr(self, name), pairs)
+        _length("f_start", self.f_start, pairs + 1)
+        for name in ("f_v", "f_e", "f_key", "f_gap", "f_spring", "old_key", "old_spring"):
+            _length(name, getattr(self, name), features)
+        n_pairs, n_features = int(self.counts[0]), int(self.counts[1])
+        if not (0 <= n_pairs <= pairs and 0 <= n_features <= features):
+            _fail("the pair or feature count exceeds its list")
+        kind = self.pair_kind[:n_pairs]
+        _within("pair_kind", kind, 0, 2)
+        _within("pair_i", self.pair_i[:n_pairs], 0, n)
+        _within("pair_j of grain pairs", self.pair_j[:n_pairs][kind == 0], 0, n)
+        _within("pair_j of wall pairs", self.pair_j[:n_pairs][kind == 1], 0, max(walls, 1))
+        starts = self.f_start[:n_pairs + 1]
+        if np.any(np.diff(starts) < 0) or (len(starts) and (starts[0] < 0
+                                                             or starts[-1] > n_features)):
+            _fail("f_start is not an increasing list of feature offsets")
+        most = int(packed.counts.max())
+        _within("f_v", self.f_v[:n_features], 0, max(most, 2))
+        _within("f_e", self.f_e[:n_features], -1, max(most, 2))
+        _within("f_side", self.f_side[:n_features], 0, 2)
+        _length("g_pstart", self.g_pstart, n + 1)
+        if np.any(np.diff(self.g_pstart) < 0) or self.g_pstart[0] < 0 \
+                or self.g_pstart[-1] > len(self.g_plist):
+            _fail("g_pstart is not an increasing list of offsets into g_plist")
+        _within("g_plist", self.g_plist[:self.g_pstart[-1]], -n_pairs, max(n_pairs, 1))
+        _within("cell_next", self.cell_next, -1, n)
+        _within("cell_head", self.cell_head, -1, n)
+        if self.g_count.shape != (7, n + 1) or self.scratch.shape[1] < 2 * packed.max_vertices \
+                + n:
+            _fail("the rebuild's work arrays do not match the grains")
+        if len(self.staging) != 9 or any(len(a) != (pairs if k < 4 else features)
+                                         for k, a in enumerate(self.staging)):
+            _fail("the rebuild's staging lists do not match the lists")
+        meta, start, cells, edges = self.edge_grid
+        _within("edge grid cells", cells, 0, len(edges) + 1)
+        _within("edge grid edges", edges, 0, max(most, 1))
+        _within("edge grid starts", start, 0, len(cells))
+        events = int(self.ev_count[0])
+        if not 0 <= events <= len(self.ev_time) or len(self.ev_grain) != len(self.ev_time):
+            _fail("the exit event count exceeds its list")
+        _within("exit grains", self.ev_grain[:events], 0, n)
