@@ -273,6 +273,9 @@ def _main_job(folder):
                    f"{_pm(r['mean_avalanche'], r['mean_avalanche_error'], '.3g')} | "
                    f"{_num(r['J_10'], '.2f')} | {_pm(r['flow_rate'], r['flow_rate_error'])} | "
                    f"{_num(r['wall_seconds_per_clog'], '.2g')} |")
+    wall = _load(folder, "provenance.json")["invocations"][0]["wall_seconds"]
+    out += ["", f"The whole job took {_num(wall / 60, '.2g')} min of wall time here (campaigns, "
+            "pictures and movies; kernels compiled before)."]
     return "\n".join(out) + "\n"
 
 
