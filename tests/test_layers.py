@@ -57,6 +57,33 @@ def test_the_import_finder_sees_every_form(tmp_path):
     assert found == ["analysis", "cli", "studies", "viz"]
 
 
+def missing_relative_imports(path):
+    """(line, module) of every relative import in ``path`` — lazy ones inside functions
+    included — whose module is no file or package of the tree (a module moved to another
+    folder keeps its ``from .x import`` lines, and a lazy one fails only when it runs)."""
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level > 0 and node.module:
+            base = path.parent
+            for _ in range(node.level - 1):
+                base = base.parent
+            target = base / node.module.replace(".", "/")
+            if not (target.with_suffix(".py").is_file() or (target / "__init__.py").is_file()):
+                yield node.lineno, "." * node.level + node.module
+
+
+def test_every_relative_import_names_a_module_that_exists():
+    probe = PACKAGE / "studies" / "_probe_imports.py"
+    try:  # the check finds a lazy import of a module left behind by a move
+        probe.write_text("def f():\n    from .thread_tuner import ThreadTuner\n"
+                         "from ..thread_tuner import ThreadTuner\n")
+        assert list(missing_relative_imports(probe)) == [(2, ".thread_tuner")]
+    finally:
+        probe.unlink()
+    bad = [f"{path.relative_to(PACKAGE)}:{line} imports {name}"
+           for path in PACKAGE.rglob("*.py") for line, name in missing_relative_imports(path)]
+    assert not bad, bad
+
+
 def test_no_module_imports_upward():
     bad = []
     for path in PACKAGE.rglob("*.py"):

@@ -116,7 +116,7 @@ def run_silo(scene, out_dir, *, label=None, progress=True, overwrite=False, snap
     if resume:
         silo, state, scene, out = _resume(out_dir)
         if threads is not None:
-            from .thread_tuner import ThreadTuner
+            from ..thread_tuner import ThreadTuner
 
             silo.sim.tuner = ThreadTuner(threads)
     else:
