@@ -171,17 +171,43 @@ def test_a_pickled_checkpoint_is_refused_with_the_command_then_converted_and_res
 def test_a_crafted_index_is_refused_before_a_kernel_sees_it(silo):
     """Indices the kernels use without bounds checks, set out of range in a well-formed file:
     refused in one line naming the array."""
-    for name, bad in (("pair_i", 10 ** 6), ("shape_of", 99), ("f_start", -5)):
-        sim = silo.sim
-        saved = getattr(sim, name).copy()
+    sim = silo.sim
+    for name, where, bad in (("pair_i", 0, 10 ** 6), ("shape_of", 0, 99), ("f_start", 0, -5),
+                             ("edge grid", (0, 3), 10 ** 4)):
+        array = sim.edge_grid[0] if name == "edge grid" else getattr(sim, name)
+        saved = array.copy()
         try:
-            getattr(sim, name)[0] = bad
+            array[where] = bad
             data = checkpoint.dumps({"silo": silo}, "test")
         finally:
-            getattr(sim, name)[:] = saved
+            array[:] = saved
         with pytest.raises(CheckpointError, match="simulation state is inconsistent") as err:
             checkpoint.loads(data, "test")
         assert name.split("_")[0] in str(err.value) and "\n" not in str(err.value)
+    saved = sim.pos
+    try:  # a row of another width would be read past its end
+        sim.pos = np.zeros((len(saved), 3))
+        data = checkpoint.dumps({"silo": silo}, "test")
+    finally:
+        sim.pos = saved
+    with pytest.raises(CheckpointError, match="pos has rows of shape"):
+        checkpoint.loads(data, "test")
+
+
+def test_a_state_saved_with_fewer_threads_gets_a_work_row_per_thread(silo):
+    """The rebuild's per-thread scratch of a state saved where numba had one thread is
+    regrown to this machine's thread count (else threads past the first write past it)."""
+    import numba
+
+    sim = silo.sim
+    saved = sim.scratch
+    try:
+        sim.scratch = saved[:1].copy()
+        data = checkpoint.dumps({"silo": silo}, "test")
+    finally:
+        sim.scratch = saved
+    back = checkpoint.loads(data, "test")["silo"].sim
+    assert back.scratch.shape == (numba.config.NUMBA_NUM_THREADS, saved.shape[1])
 
 
 @pytest.mark.parametrize("root", [{"O": ["x"], "id": 0, "s": {}}, {"T": 5}, {"D": [[1]]},

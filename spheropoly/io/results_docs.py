@@ -261,7 +261,6 @@ def _shape_series(folder):
     return "".join(lines)
 
 
-#: table name -> function(folder of the study) -> markdown text
 def _main_job(folder):
     """The main job's table (``spheropoly silo``): per shape and outlet ⟨s⟩, J_10, the flow
     rate between clogs and the wall time per clog."""
@@ -279,9 +278,10 @@ def _main_job(folder):
     return "\n".join(out) + "\n"
 
 
+#: table name -> function(folder of the study) -> markdown text
 RENDERERS = {"main-job": _main_job, "provenance": _provenance, "flow-points": _flow_points,
-             "flow-fits": _flow_fits, "outlet": _flow_outlet, "clog-points": _clog_points, "clog-laws": _clog_laws,
-             "janssen": _janssen, "shape-series": _shape_series}
+             "flow-fits": _flow_fits, "outlet": _flow_outlet, "clog-points": _clog_points,
+             "clog-laws": _clog_laws, "janssen": _janssen, "shape-series": _shape_series}
 
 
 def _compare(folder, other):

@@ -7,6 +7,7 @@ must lie in range — otherwise a crafted or damaged file could make a kernel re
 outside its arrays. One line names the first array that fails.
 """
 
+import numba
 import numpy as np
 
 from ..errors import ConfigError
@@ -29,12 +30,31 @@ def _within(name, a, lo, hi):
         _fail(f"{name} holds values outside [{lo}, {hi})")
 
 
+def _rows(name, a, row):
+    """``a`` has rows of shape ``row`` (its trailing dimensions)."""
+    if not isinstance(a, np.ndarray) or a.shape[1:] != row:
+        _fail(f"{name} has rows of shape {getattr(a, 'shape', '?')[1:]}, {row} expected")
+
+
+#: trailing shapes of the kernels' arrays (a row of another width is read past its end)
+ROWS = {"pos": (2,), "vel": (2,), "acc": (2,), "pos_ref": (2,), "g_rot": (3,),
+        "g_energy": (2,), "gear": (6, 3), "f_spring": (2,), "old_spring": (2,),
+        "pair_out": (8,), "wv": (2,), "ev_vel": (2,), "walls": (5,), "wall_a": (2,),
+        "wall_b": (2,)}
+#: the kernels' small fixed-size arrays and their sizes
+FIXED = {"counts": 3, "diag": 4, "ledger": 3, "ev_count": 1, "skin_rule": 3, "domain": 5}
+
+
 class LoadedStateCheck:
     """``_check_loaded_state``: sizes and index ranges of a built state's kernel arrays."""
 
     def _check_loaded_state(self):
         if not getattr(self, "_built", False):
             return
+        for name, row in ROWS.items():
+            _rows(name, getattr(self, name, None), row)
+        for name, size in FIXED.items():
+            _length(name, getattr(self, name, None), size)
         n = len(self.pos)
         for name in ("ang", "vel", "omg", "acc", "alp", "inv_mass", "inv_inertia", "active",
                      "shape_of", "gvoff", "g_rot", "g_skin", "g_disp", "g_cross", "pos_ref",
@@ -54,9 +74,8 @@ class LoadedStateCheck:
         for name in ("wall_a", "wall_b", "walls", "wall_on"):
             _length(name, getattr(self, name), walls)
         pairs, features = len(self.pair_i), len(self.f_side)
-        for name in ("pair_j", "pair_kind", "pair_out", "pair_gamma", "staging"):
-            if name != "staging":
-                _length(name, getattr(self, name), pairs)
+        for name in ("pair_j", "pair_kind", "pair_out", "pair_gamma"):
+            _length(name, getattr(self, name), pairs)
         _length("f_start", self.f_start, pairs + 1)
         for name in ("f_v", "f_e", "f_key", "f_gap", "f_spring", "old_key", "old_spring"):
             _length(name, getattr(self, name), features)
@@ -83,16 +102,25 @@ class LoadedStateCheck:
         _within("g_plist", self.g_plist[:self.g_pstart[-1]], -n_pairs, max(n_pairs, 1))
         _within("cell_next", self.cell_next, -1, n)
         _within("cell_head", self.cell_head, -1, n)
-        if self.g_count.shape != (7, n + 1) or self.scratch.shape[1] < 2 * packed.max_vertices \
-                + n:
+        if self.g_count.shape != (7, n + 1) or self.scratch.ndim != 2 \
+                or self.scratch.shape[1] < 2 * packed.max_vertices + n:
             _fail("the rebuild's work arrays do not match the grains")
+        if len(self.scratch) < numba.config.NUMBA_NUM_THREADS:
+            # one row per thread of *this* machine (a state saved where numba had fewer
+            # threads would be written past its end): a work array, its contents do not matter
+            self.scratch = np.zeros((numba.config.NUMBA_NUM_THREADS, self.scratch.shape[1]),
+                                    dtype=np.int64)
         if len(self.staging) != 9 or any(len(a) != (pairs if k < 4 else features)
                                          for k, a in enumerate(self.staging)):
             _fail("the rebuild's staging lists do not match the lists")
         meta, start, cells, edges = self.edge_grid
+        _rows("edge grid meta", meta, (5,))
+        if len(meta) != 2 * shapes or len(start) != len(meta):
+            _fail("the edge grids do not match the shapes (two per shape)")
         _within("edge grid cells", cells, 0, len(edges) + 1)
         _within("edge grid edges", edges, 0, max(most, 1))
-        _within("edge grid starts", start, 0, len(cells))
+        # a grid of G × G cells from its start, and the cell after its last
+        _within("edge grid extents", start + meta[:, 3].astype(np.int64) ** 2, 0, len(cells))
         events = int(self.ev_count[0])
         if not 0 <= events <= len(self.ev_time) or len(self.ev_grain) != len(self.ev_time):
             _fail("the exit event count exceeds its list")

@@ -36,6 +36,7 @@ from pathlib import Path, PurePath
 
 import numpy as np
 
+from .. import __version__
 from ..errors import ConfigError
 from ..io.run_dir import write_bytes_atomic
 
@@ -191,7 +192,7 @@ class _Reader:
                 self.fail(f"reference {x['R']} before its object")
             return self.memo[x["R"]]
         if "L" in x:
-            return list(self.decode(x["L"]).copy())
+            return list(self.decode(x["L"]))
         if "T" in x:
             return tuple(self.decode(v) for v in x["T"])
         if "D" in x:
@@ -256,10 +257,7 @@ def dumps(blob, kind):
     "campaign", …)."""
     writer = _Writer()
     header = {"format": FORMAT, "version": VERSION, "kind": kind,
-              "root": writer.encode(blob)}
-    from .. import __version__
-
-    header["spheropoly_version"] = __version__
+              "spheropoly_version": __version__, "root": writer.encode(blob)}
     buffer = io.BytesIO()
     np.savez(buffer, header=np.array(json.dumps(header)), **writer.arrays)
     return buffer.getvalue()

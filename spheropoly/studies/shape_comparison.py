@@ -133,8 +133,11 @@ def run_comparison(out, *, shapes=("disk", "cow"), outlets=DEFAULT_OUTLETS, clog
     save_clogging_plots(aggregate, out)  # each in every picture
     order = {s: k for k, s in enumerate(dict.fromkeys(a["shape"] for a in aggregate))}
     panels, curves = [], []
+    ran = {}  # per shape: the stiffness and time step its campaigns ran with (resolved)
     for (label, point), row in zip(points, rows):
         folder = out / "runs" / run_name(label, point, rules)
+        summary = json.loads((folder / "campaign.json").read_text())
+        ran.setdefault(row["shape"], (summary["kn"], summary["dt"]))
         colour = shape_color(order[row["shape"]])
         panels.append({"shape": row["shape"], "outlet": row["outlet"], "color": colour,
                        "snapshot": _clog_snapshot(folder, point),
@@ -143,11 +146,6 @@ def run_comparison(out, *, shapes=("disk", "cow"), outlets=DEFAULT_OUTLETS, clog
         times, clog_times, end = _exits(folder)
         curves.append({"shape": row["shape"], "outlet": row["outlet"], "color": colour,
                        "times": times, "clogs": clog_times, "end": end})
-    ran = {}  # per shape: the stiffness and time step its campaigns ran with (resolved)
-    for (label, point), row in zip(points, rows):
-        summary = json.loads((out / "runs" / run_name(label, point, rules)
-                              / "campaign.json").read_text())
-        ran.setdefault(row["shape"], (summary["kn"], summary["dt"]))
     save_clog_snapshots(panels, out / "clogs.png")
     save_campaign_discharge(curves, out / "discharge.png")
     movies = _movies(out, points, rules, settings, progress)
