@@ -195,14 +195,15 @@ def test_a_crafted_index_is_refused_before_a_kernel_sees_it(silo):
 
 
 def test_a_state_saved_with_fewer_threads_gets_a_work_row_per_thread(silo):
-    """The rebuild's per-thread scratch of a state saved where numba had one thread is
-    regrown to this machine's thread count (else threads past the first write past it)."""
+    """The rebuild's per-thread scratch of a state saved where numba had fewer threads is
+    regrown to this machine's thread count (else the threads beyond it write past its end);
+    saved with no row at all, so that the check bites on any machine."""
     import numba
 
     sim = silo.sim
     saved = sim.scratch
     try:
-        sim.scratch = saved[:1].copy()
+        sim.scratch = saved[:0].copy()
         data = checkpoint.dumps({"silo": silo}, "test")
     finally:
         sim.scratch = saved
