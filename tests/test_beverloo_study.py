@@ -95,3 +95,30 @@ def test_the_friction_and_shape_studies_are_the_quick_study_at_other_grains():
     assert grid["silo.outlet"] == q_grid["silo.outlet"]
     frictions = sorted({(s["model"]["tangential"], s["model"]["mu"]) for _, s in points})
     assert frictions == [("cundall-strack", 0.1), ("cundall-strack", 0.25), ("none", 0.0)]
+
+
+def test_the_width_control_is_the_paper_study_in_a_wider_silo():
+    """examples/beverloo_width_control.toml changes only the silo's width against the
+    paper-size file: every silo wider than Mankoc's rule asks at its outlet (by 30 % at least),
+    the grain count scaled with the width (the same head), the same grains, model and run
+    lengths — so its rows set beside docs/results/beverloo-disks test the width alone."""
+    from spheropoly.studies.flow import mankoc_width
+    from spheropoly.studies.sweep import load_sweep
+
+    base, rules, _, points = load_sweep(EXAMPLE)
+    w_base, w_rules, w_grid, w_points = load_sweep(EXAMPLE.with_name(
+        "beverloo_width_control.toml"))
+    assert w_rules.width_rule == "none" and rules.width_rule == "mankoc"
+    assert (w_rules.duration, w_rules.target_error, w_rules.max_duration, w_rules.restart) == (
+        rules.duration, rules.target_error, rules.max_duration, rules.restart)
+    assert w_base["model"] == base["model"]
+    assert {k: v for k, v in w_base["grains"].items() if k != "count"} == {
+        k: v for k, v in base["grains"].items() if k != "count"}
+    per_width = base["grains"]["count"] / base["silo"]["width"]
+    assert abs(w_base["grains"]["count"] / w_base["silo"]["width"] - per_width) < 0.02
+    assert set(w_grid["silo.outlet"]) <= set(dict((s["silo"]["outlet"], 0) for _, s in points))
+    for _, scene in w_points:
+        widened = mankoc_width(scene)["silo"]["width"]
+        assert scene["silo"]["width"] >= 1.3 * max(2.5 * scene["silo"]["outlet"],
+                                                   scene["silo"]["outlet"] + 30.0)
+        assert widened == scene["silo"]["width"]  # the rule would not widen it further
