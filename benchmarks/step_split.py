@@ -1,0 +1,169 @@
+"""Where a step's time goes: the pair loop, the list rebuild and the per-grain passes apart.
+
+    python benchmarks/step_split.py [--grains 2000] [--steps 2000] [--out benchmarks/step_split]
+
+numba's compiled code shows as bare addresses in a sampling profiler here, so the step is
+taken apart by calling its parts on their own: for a scene in a given state, the time of
+``kernels.integrate.advance`` per step (everything), of ``kernels.contact.all_pair_forces``
+alone on the same lists (the pair loop, one parallel region), and of
+``kernels.broadphase.rebuild`` alone (times the rebuilds per step the run made). What is left
+is the two per-grain passes (pre-force update, sums of the pairs' rows and post-force
+update) and the serial bookkeeping between them. A kernel with three empty parallel loops over
+the grains gives the fork/join cost of a step's three parallel regions. Each figure with one
+and with two threads; each part is run once before it is timed (compile time never enters a
+figure), and the median of ``--repeats`` timings is reported.
+
+Scenes (``spheropoly.bench.settle_scene``, the benchmark scene): disks on their loose lattice
+before the fall ("falling": no contacts), the same disks settled, and settled piles of rounded
+squares and cows of equal area (the cow / square ratio of the kernel issue).
+
+Writes ``OUT.json`` and ``OUT.md``.
+"""
+
+import argparse
+import json
+import platform
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from spheropoly.bench import settle_scene
+from spheropoly.kernels.broadphase import rebuild
+from spheropoly.kernels.contact import all_pair_forces
+from spheropoly.shapes import regular_polygon
+from spheropoly.thread_tuner import ThreadTuner
+
+
+@numba.njit(parallel=True, cache=True)
+def _three_regions(a, steps):
+    """Three empty parallel loops over ``a`` per step: the fork/join cost of a step."""
+    for _ in range(steps):
+        for i in numba.prange(a.shape[0]):
+            a[i] += 1.0
+        for i in numba.prange(a.shape[0]):
+            a[i] -= 1.0
+        for i in numba.prange(a.shape[0]):
+            a[i] *= 1.0
+
+
+def _pair_args(sim):
+    consts = np.array([0.0, sim.max_overlap_fraction, 0.0])  # Δt = 0: springs not advanced
+    return (int(sim._counts[0]), sim._pair_i, sim._pair_j, sim._pair_kind, sim._pair_gamma,
+            sim._f_start, sim._f_side, sim._f_v, sim._f_e, sim._f_gap, sim._f_spring, sim._pos,
+            sim._vel, sim._omg, sim._g_disp, sim._shape_of, sim._gvoff, sim._wv,
+            sim._packed.offsets, sim._packed.counts, sim._packed.radii, sim._edge_inv_len2,
+            sim._wall_rows, sim.model.params(), sim.wall_model.params(), sim.model.normal_id,
+            sim.model.tangential_id, consts, sim._pair_out)
+
+
+def _rebuild_args(sim):
+    nf = int(sim._counts[1])
+    sim._old_key[:nf] = sim._f_key[:nf]
+    sim._old_spring[:nf] = sim._f_spring[:nf]
+    return (sim._pos, sim._ang, sim._g_rot, sim._vel, sim._omg, sim._active, sim._shape_of,
+            sim._gvoff, sim._wv, sim._packed.counts, sim._packed.radii,
+            sim._packed.bounding_radii, sim._wall_a, sim._wall_b, sim._wall_r, sim._wall_on,
+            sim._domain, sim._skin_rule, sim._g_skin, sim._cell_head, sim._cell_next,
+            sim._pair_i, sim._pair_j, sim._pair_kind, sim._f_start, sim._f_side, sim._f_v,
+            sim._f_e, sim._f_key, sim._f_gap, sim._f_spring, sim._old_key, sim._old_spring, nf,
+            sim._g_pstart, sim._g_plist, sim._pos_ref, sim._ang_ref, sim._g_disp, sim._scratch,
+            sim._g_count, sim._staging, *sim._edge_grid)
+
+
+def _median_time(call, repeats):
+    call()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        call()
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
+def split(sim, threads, steps, repeats):
+    """µs per step of the whole step, the pair loop, the rebuild share and the rest."""
+    numba.set_num_threads(threads)
+    sim.tuner = ThreadTuner(threads)  # this count for every kernel call of the run
+    r0, s0 = int(sim._counts[2]), sim.timings["steps"]
+    k0 = sim.timings["kernel_seconds"]
+    sim.run(steps=steps)
+    whole = (sim.timings["kernel_seconds"] - k0) / (sim.timings["steps"] - s0)
+    rebuilds_per_step = (int(sim._counts[2]) - r0) / steps
+    numba.set_num_threads(threads)
+    pairs = _median_time(lambda: all_pair_forces(*_pair_args(sim)), repeats)
+    numba.set_num_threads(threads)
+    build = _median_time(lambda: rebuild(*_rebuild_args(sim)), max(3, repeats // 10))
+    numba.set_num_threads(threads)
+    a = np.zeros(len(sim.positions))
+    regions = _median_time(lambda: _three_regions(a, 100), max(3, repeats // 10)) / 100
+    n = len(sim.positions)
+    rest = whole - pairs - build * rebuilds_per_step
+    return {"threads": threads, "grains": n, "listed_pairs": int(sim._counts[0]),
+            "contacts": int(sim.contact_count()), "rebuilds_per_step": rebuilds_per_step,
+            "step_us": whole * 1e6, "pairs_us": pairs * 1e6, "rebuild_us": build * 1e6,
+            "rebuild_share_us": build * rebuilds_per_step * 1e6, "per_grain_us": rest * 1e6,
+            "three_regions_us": regions * 1e6,
+            "ns_per_listed_pair": pairs / max(int(sim._counts[0]), 1) * 1e9,
+            "per_grain_ns": rest / n * 1e9}
+
+
+def scenes(grains):
+    # the report's pair (docs/benchmarks.md, scaling): a square rounded by 0.1 of its size
+    square = regular_polygon(4, 1.0, 0.1)
+    out = {"falling disks": settle_scene("disk", n=grains, threads=1)}
+    settled = {"disk": "disk", "rounded square": square, "cow": "cow"}
+    for name, kind in settled.items():
+        sim = settle_scene(kind, n=grains, threads=1)
+        sim.run(until=6.0)
+        out[f"settled {name}"] = sim
+    return out
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--grains", type=int, default=2000)
+    parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--out", default=str(Path(__file__).with_name("step_split")))
+    args = parser.parse_args(argv)
+    warm = settle_scene("disk", n=100, threads=1)
+    warm.run(steps=10)
+    rows = {}
+    for name, sim in scenes(args.grains).items():
+        sim.ensure_built()
+        rows[name] = [split(sim, t, args.steps, args.repeats) for t in (1, 2)]
+        for r in rows[name]:
+            print(name, json.dumps({k: round(v, 3) if isinstance(v, float) else v
+                                    for k, v in r.items()}), flush=True)
+    machine = {"cpu": platform.processor() or platform.machine(), "cores": numba.config.NUMBA_NUM_THREADS,
+               "numba": numba.__version__}
+    out = Path(args.out)
+    out.with_suffix(".json").write_text(json.dumps({
+        "command": "python benchmarks/step_split.py " + " ".join(argv or []),
+        "date": time.strftime("%Y-%m-%d %H:%M"), "machine": machine, "scenes": rows}, indent=1))
+    lines = ["# Where a step's time goes", "",
+             f"Written by `python benchmarks/step_split.py` ({time.strftime('%Y-%m-%d')}, "
+             f"{machine['cores']} cores). µs per step; 'per-grain passes' is the step minus the "
+             "pair loop and the rebuild's share: the pre-force and post-force passes and the "
+             "serial bookkeeping; 'three empty regions' is the fork/join cost of a step's three "
+             "parallel loops.", "",
+             "| scene | threads | grains | listed pairs | contacts | step | pair loop | ns per "
+             "listed pair | rebuilds/step | rebuild | rebuild share | per-grain passes | ns "
+             "per grain | three empty regions |", "|" + "---|" * 14]
+    for name, rs in rows.items():
+        for r in rs:
+            lines.append(
+                f"| {name} | {r['threads']} | {r['grains']} | {r['listed_pairs']} | "
+                f"{r['contacts']} | {r['step_us']:.1f} | {r['pairs_us']:.1f} | "
+                f"{r['ns_per_listed_pair']:.1f} | {r['rebuilds_per_step']:.3f} | "
+                f"{r['rebuild_us']:.0f} | {r['rebuild_share_us']:.1f} | "
+                f"{r['per_grain_us']:.1f} | {r['per_grain_ns']:.1f} | "
+                f"{r['three_regions_us']:.1f} |")
+    out.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    print("wrote", out.with_suffix(".md"))
+
+
+if __name__ == "__main__":
+    main()
