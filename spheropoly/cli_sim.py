@@ -275,8 +275,8 @@ def _cmd_shape_series(args):
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder; pick another path")
-    command = shlex.join(["spheropoly", "shape-series", str(args.clogging), str(args.flow),
-                          "--out", str(out)])
+    command = shlex.join(["spheropoly", "shape-series", str(args.clogging),
+                          *map(str, args.flow), "--out", str(out)])
     report = shape_series_report(args.clogging, args.flow, out, command=command,
                                  started=time.time())
     print("| shape | D where ⟨s⟩ = 100 | C | k | χ²/dof | free n |")
@@ -486,8 +486,10 @@ def add_commands(sub):
                             "same shapes side by side (D where <s> = 100, Beverloo C and k)")
     series.add_argument("clogging", help="folder of a finished [campaign] sweep "
                                          "(examples/shape_series_clogging.toml)")
-    series.add_argument("flow", help="folder of a finished [flow] sweep "
-                                     "(examples/shape_series_flow.toml)")
+    series.add_argument("flow", nargs="+", help="folder of a finished [flow] sweep "
+                        "(examples/shape_series_flow.toml), and of more for shapes that need "
+                        "other outlets (examples/beverloo_cows.toml): each shape's flow "
+                        "figures from the first folder that holds it")
     series.add_argument("--out", required=True, help="folder for shape_series.json/.csv/.png")
     series.set_defaults(func=_cmd_shape_series)
 

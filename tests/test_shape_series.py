@@ -92,6 +92,40 @@ def test_the_report_gives_back_the_laws_and_orders_the_shapes(tmp_path, capsys):
     assert "ordering by D where ⟨s⟩ = 100: disk < " in printed
 
 
+def test_a_shape_of_its_own_flow_sweep_gets_its_figures_from_that_folder(tmp_path):
+    """Cows flow only through wide outlets and have their own flow file: a second flow
+    folder gives their C and k (their own law's numbers), the first keeps the other shapes',
+    and the provenance names both flow sweeps."""
+    clog, flow = _studies(tmp_path)
+    cows = tmp_path / "cows"
+    cows.mkdir()
+    rng = np.random.default_rng(3)
+    rows = []
+    for d in (10.0, 13.0, 16.0, 20.0, 24.0):
+        q = 2.2 * (d - 4.0) ** 1.5
+        rows.append({"outlet": d, "shape": "cow", "series": "cow",
+                     "flow_rate": q * (1 + 0.01 * rng.standard_normal()),
+                     "flow_rate_error": 0.01 * q, "excluded": False})
+    _write_csv(cows / "aggregate.csv", rows)
+    beverloo_report(rows, cows)
+    (cows / "provenance.json").write_text(json.dumps(
+        {"invocations": [{"command": "spheropoly sweep cows.toml", "wall_seconds": 2.0}]}))
+    out = tmp_path / "series"
+    assert main(["shape-series", str(clog), str(flow), str(cows), "--out", str(out)]) == 0
+    report = json.loads((out / "shape_series.json").read_text())
+    cow = report["shapes"]["cow"]["flow"]
+    assert abs(cow["C"] - 2.2) < 3 * cow["C_error"] and abs(cow["k"] - 4.0) < 3 * cow["k_error"]
+    assert cow["source"] == str(cows)
+    assert "reason" in report["shapes"]["cow"]["clogging"] or not report["shapes"]["cow"][
+        "clogging"]["outlets"]
+    disk = report["shapes"]["disk"]["flow"]
+    assert "source" not in disk and abs(disk["C"] - LAWS["disk"][2]) < 3 * disk["C_error"]
+    assert report["ordering"]["flow"]["order"][0] == "cow"  # the smallest C
+    record = json.loads((out / "provenance.json").read_text())["invocations"][0]
+    assert set(record["sources"]) == {"clogging", "flow", "flow (cow)"}
+    assert record["command"].endswith(f"{flow} {cows} --out {out}")
+
+
 def test_a_folder_that_is_not_a_finished_sweep_is_refused_in_one_line(tmp_path, capsys):
     clog, flow = _studies(tmp_path)
     (flow / "beverloo.json").unlink()

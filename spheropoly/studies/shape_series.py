@@ -13,8 +13,12 @@ together per shape (``examples/shape_series_clogging.toml`` and ``shape_series_f
 * the orderings by D₁₀₀ and by C, each neighbour pair marked resolved where the two values
   differ by more than twice their combined error.
 
+Shapes that need other silos (cows flow only through outlets of 10–24 d,
+``examples/beverloo_cows.toml``) come from further flow sweeps: each shape's flow figures are
+those of the first flow folder that holds it.
+
 Writes ``shape_series.json`` / ``.csv`` / ``.png`` and ``provenance.json`` (this command and
-the provenance of both sweeps) into ``out``.
+the provenance of every sweep) into ``out``.
 """
 
 import csv
@@ -116,37 +120,54 @@ def _ordering(entries, key):
     return {"order": [s for s, _, _ in known], "steps": steps}
 
 
+def _series_of(rows):
+    return list(dict.fromkeys(r.get("series") or r["shape"] for r in rows))
+
+
 def shape_series_report(clogging_dir, flow_dir, out, command=None, started=None):
     """Put a clogging sweep and a flow sweep of the same shapes together (module docstring);
-    returns the report dict. Shapes in only one of the two studies keep the half they have."""
+    returns the report dict. ``flow_dir``: one folder, or a list of them (each shape's flow
+    figures from the first that holds it). Shapes in only one of the studies keep the half
+    they have."""
     import time
 
     from ..io.provenance import record_invocation
 
     t0 = time.time() if started is None else started
+    flow_dirs = [flow_dir] if isinstance(flow_dir, (str, Path)) else list(flow_dir)
     clog_rows, clog_laws, clog_prov = _read(clogging_dir, "clogging")
-    flow_rows, flow_fits, flow_prov = _read(flow_dir, "flow")
+    flows = [(folder, *_read(folder, "flow")) for folder in flow_dirs]
     # the runs not finished yet (runs.csv of each sweep): a shape with none finished keeps
     # its row, with the reason
     pending = {}
-    for folder in (clogging_dir, flow_dir):
+    for folder in (clogging_dir, *flow_dirs):
         runs = Path(folder) / "runs.csv"
         for r in (csv.DictReader(open(runs)) if runs.is_file() else []):
             if r.get("status") != "done":
                 key = (str(folder), r["shape"])
                 pending[key] = pending.get(key, 0) + 1
-    shapes = list(dict.fromkeys([r.get("series") or r["shape"] for r in clog_rows]
-                                + [r.get("series") or r["shape"] for r in flow_rows]
+    shapes = list(dict.fromkeys(_series_of(clog_rows)
+                                + [s for _, rows, _, _ in flows for s in _series_of(rows)]
                                 + [shape for _, shape in pending]))
     if not shapes:
-        raise ConfigError(f"{clogging_dir}, {flow_dir}: no state points; finish the sweeps "
-                          "first")
-    report = {"shapes": {}, "mean_compared": SERIES_MEAN, "resolved_z": RESOLVED_Z,
-              "sources": {"clogging": str(clogging_dir), "flow": str(flow_dir)}}
+        raise ConfigError(f"{clogging_dir}, {', '.join(map(str, flow_dirs))}: no state "
+                          "points; finish the sweeps first")
+    # each shape's flow folder: the first that holds rows of it (or runs still to come)
+    flow_of = {}
     for shape in shapes:
+        flow_of[shape] = next((f for f in flows if shape in _series_of(f[1])), None) or next(
+            (f for f in flows if (str(f[0]), shape) in pending), flows[0])
+    report = {"shapes": {}, "mean_compared": SERIES_MEAN, "resolved_z": RESOLVED_Z,
+              "sources": {"clogging": str(clogging_dir), "flow": str(flow_dirs[0])}}
+    for folder, *_ in flows[1:]:
+        report["sources"][_extra_key(folder, flow_of)] = str(folder)
+    for shape in shapes:
+        folder_f, flow_rows, flow_fits, _ = flow_of[shape]
         entry = {"clogging": _clogging_entry(shape, clog_rows, clog_laws.get(shape, {})),
                  "flow": _flow_entry(shape, flow_rows, flow_fits)}
-        for kind, folder in (("clogging", clogging_dir), ("flow", flow_dir)):
+        if folder_f != flow_dirs[0]:
+            entry["flow"]["source"] = str(folder_f)
+        for kind, folder in (("clogging", clogging_dir), ("flow", folder_f)):
             left = pending.get((str(folder), shape), 0)
             if left:
                 entry[kind]["unfinished_runs"] = left
@@ -162,10 +183,19 @@ def shape_series_report(clogging_dir, flow_dir, out, command=None, started=None)
     write_text_atomic(out / "shape_series.json", json.dumps(report, indent=2, default=float))
     write_csv_atomic(out / "shape_series.csv", _table(report), list(_table(report)[0]))
     _plot(report, out / "shape_series.png")
-    record_invocation(out, command or f"spheropoly shape-series {clogging_dir} {flow_dir} "
-                      f"--out {out}", t0, time.time() - t0,
-                      sources={"clogging": clog_prov, "flow": flow_prov})
+    sources = {"clogging": clog_prov, "flow": flows[0][3]}
+    for folder, _, _, prov in flows[1:]:
+        sources[_extra_key(folder, flow_of)] = prov
+    record_invocation(out, command or "spheropoly shape-series " + " ".join(
+        map(str, [clogging_dir, *flow_dirs])) + f" --out {out}", t0, time.time() - t0,
+        sources=sources)
     return report
+
+
+def _extra_key(folder, flow_of):
+    """The provenance key of a further flow folder: "flow (cow)", by the shapes it gives."""
+    given = [s for s, f in flow_of.items() if f[0] == folder]
+    return f"flow ({', '.join(given) or Path(folder).name})"
 
 
 def _table(report):
