@@ -5,7 +5,8 @@
 numba's compiled code shows as bare addresses in a sampling profiler here, so the step is
 taken apart by calling its parts on their own: for a scene in a given state, the time of
 ``kernels.integrate.advance`` per step (everything), of ``kernels.contact.all_pair_forces``
-alone on the same lists (the pair loop, one parallel region), and of
+alone on the same lists (the pair loop, one parallel region; less the time of the same call
+with no pairs, which is Python's call), and of
 ``kernels.broadphase.rebuild`` alone (times the rebuilds per step the run made). What is left
 is the two per-grain passes (pre-force update, sums of the pairs' rows and post-force
 update) and the serial bookkeeping between them. A kernel with three empty parallel loops over
@@ -92,7 +93,10 @@ def split(sim, threads, steps, repeats):
     whole = (sim.timings["kernel_seconds"] - k0) / (sim.timings["steps"] - s0)
     rebuilds_per_step = (int(sim._counts[2]) - r0) / steps
     numba.set_num_threads(threads)
-    pairs = _median_time(lambda: all_pair_forces(*_pair_args(sim)), repeats)
+    args = _pair_args(sim)
+    empty = (0,) + args[1:]  # the cost of the call itself (unboxing 29 arguments), taken off
+    pairs = (_median_time(lambda: all_pair_forces(*args), repeats)
+             - _median_time(lambda: all_pair_forces(*empty), repeats))
     numba.set_num_threads(threads)
     build = _median_time(lambda: rebuild(*_rebuild_args(sim)), max(3, repeats // 10))
     numba.set_num_threads(threads)
