@@ -50,7 +50,8 @@ def _three_regions(a, steps):
 
 
 def _pair_args(sim):
-    consts = np.array([0.0, sim.max_overlap_fraction, 0.0])  # Δt = 0: springs not advanced
+    # Δt = 0: springs not advanced; the thread count of this call
+    consts = np.array([0.0, sim.max_overlap_fraction, 0.0, numba.get_num_threads()])
     return (int(sim._counts[0]), sim._pair_i, sim._pair_j, sim._pair_kind, sim._pair_gamma,
             sim._f_start, sim._f_side, sim._f_v, sim._f_e, sim._f_gap, sim._f_spring, sim._pos,
             sim._vel, sim._omg, sim._g_disp, sim._shape_of, sim._gvoff, sim._wv,
@@ -113,16 +114,19 @@ def split(sim, threads, steps, repeats):
             "per_grain_ns": rest / n * 1e9}
 
 
-def scenes(grains):
+SCENES = ("falling disks", "settled disk", "settled rounded square", "settled cow")
+
+
+def scenes(grains, only=SCENES):
+    """The scenes by name, each built and (but the falling one) settled to t = 6."""
     # the report's pair (docs/benchmarks.md, scaling): a square rounded by 0.1 of its size
-    square = regular_polygon(4, 1.0, 0.1)
-    out = {"falling disks": settle_scene("disk", n=grains, threads=1)}
-    settled = {"disk": "disk", "rounded square": square, "cow": "cow"}
-    for name, kind in settled.items():
-        sim = settle_scene(kind, n=grains, threads=1)
-        sim.run(until=6.0)
-        out[f"settled {name}"] = sim
-    return out
+    kinds = {"falling disks": "disk", "settled disk": "disk",
+             "settled rounded square": regular_polygon(4, 1.0, 0.1), "settled cow": "cow"}
+    for name in only:
+        sim = settle_scene(kinds[name], n=grains, threads=1)
+        if name.startswith("settled"):
+            sim.run(until=6.0)
+        yield name, sim
 
 
 def main(argv=None):
@@ -130,12 +134,14 @@ def main(argv=None):
     parser.add_argument("--grains", type=int, default=2000)
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--only", action="append", choices=SCENES,
+                        help="this scene only (repeatable); default: all four")
     parser.add_argument("--out", default=str(Path(__file__).with_name("step_split")))
     args = parser.parse_args(argv)
     warm = settle_scene("disk", n=100, threads=1)
     warm.run(steps=10)
     rows = {}
-    for name, sim in scenes(args.grains).items():
+    for name, sim in scenes(args.grains, args.only or SCENES):
         sim.ensure_built()
         rows[name] = [split(sim, t, args.steps, args.repeats) for t in (1, 2)]
         for r in rows[name]:

@@ -424,6 +424,9 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
         speed = (math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
                  + abs(omg[i]) * (s_bound[s] - s_rad[s]))
         g_skin[i] = min(h_hi, max(h_lo, speed * horizon, g_disp[i]))
+        if s_cnt[s] == 1:  # a disk's world vertex, its centre, is written here only
+            wv[gvoff[i], 0] = pos[i, 0]
+            wv[gvoff[i], 1] = pos[i, 1]
     for cx in range(ncx):
         for cy in range(ncy):
             cell_head[cx, cy] = -1

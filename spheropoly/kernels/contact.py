@@ -272,7 +272,7 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
     three, to keep the argument list short (CPython passes a call of more than 30 arguments
     as ``*args``); for the same reason ``consts`` = (Δt of the laws [time],
     max_overlap_fraction [-], slack added to the displacement budget below [length]: 0, or ∞
-    to skip nothing).
+    to skip nothing; and, for :func:`all_pair_forces`, the thread count).
     ``f_gap``: each feature's gap at the last list build [length]; ``g_disp``: the largest
     displacement of any point of each grain since that build [length]. The distance from a
     vertex to a segment changes by at most the two bodies' displacements, so a feature whose
@@ -378,12 +378,12 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
                     f_spring[f, 1] = 0.0
                     continue
             else:
-                if s0:
-                    px = wv[offi + v, 0]
-                    py = wv[offi + v, 1]
+                if s0:  # a disk's world vertex is its centre (kept in wv at list builds only)
+                    px = xi if ni == 1 else wv[offi + v, 0]
+                    py = yi if ni == 1 else wv[offi + v, 1]
                 elif kind == KIND_GRAIN:
-                    px = wv[offj + v, 0]
-                    py = wv[offj + v, 1]
+                    px = xj if nj == 1 else wv[offj + v, 0]
+                    py = yj if nj == 1 else wv[offj + v, 1]
                 else:
                     px = walls[j, 0] if v == 0 else walls[j, 2]
                     py = walls[j, 1] if v == 0 else walls[j, 3]
@@ -571,28 +571,30 @@ def pair_damping(n_pairs, pair_i, pair_j, pair_kind, inv_mass, law_gg, law_gw, p
         pair_gamma[p] = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
 
 
-# pairs per block of the parallel pair loop: large enough that a call per block costs nothing,
-# small enough for two threads to share a few hundred pairs evenly
+# the fewest pairs per block of the parallel pair loop. A block is one call of pair_forces,
+# whose ~30 array arguments cost ~0.35 µs to pass (5 ns a pair at 64 pairs a block, settled
+# disks): the loop makes four blocks per thread, none smaller than this
 PAIR_BLOCK = 64
+BLOCKS_PER_THREAD = 4
 
 
 @nb.njit(cache=True, parallel=True)
 def all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e,
                     f_gap, f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off, s_cnt,
                     s_rad, e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
-    """:func:`pair_forces` of pairs 0 … ``n_pairs`` − 1, in parallel blocks of
-    ``PAIR_BLOCK`` pairs (each pair into its own row of ``out``: no atomics, the same result
-    for any thread count).
+    """:func:`pair_forces` of pairs 0 … ``n_pairs`` − 1, in parallel blocks (each pair
+    into its own row of ``out``: no atomics, the same result for any thread count and block).
 
     Blocks, each a call: numba's parallel passes (fusion, pre-lowering, lowering) grow faster
     than linearly with a loop's body, and the contact code inlined into a parallel loop was
     the largest part of a cold compile (77 s for this loop alone). The block function is
-    compiled by the plain pipeline, and one call per 64 pairs costs nothing measurable.
+    compiled by the plain pipeline; a few large blocks per thread keep its calls cheap.
     """
-    n_blocks = (n_pairs + PAIR_BLOCK - 1) // PAIR_BLOCK
+    size = max(PAIR_BLOCK, -(-n_pairs // (BLOCKS_PER_THREAD * max(1, int(consts[3])))))
+    n_blocks = (n_pairs + size - 1) // size
     for b in nb.prange(n_blocks):
-        p0 = np.int64(b) * PAIR_BLOCK
-        pair_forces(p0, min(p0 + PAIR_BLOCK, np.int64(n_pairs)), pair_i, pair_j, pair_kind,
+        p0 = np.int64(b) * size
+        pair_forces(p0, min(p0 + size, np.int64(n_pairs)), pair_i, pair_j, pair_kind,
                     pair_gamma, f_start, f_side, f_v, f_e, f_gap, f_spring, pos, vel, omg, g_disp,
                     shape_of, gvoff, wv, s_off, s_cnt, s_rad, e_inv2, walls, law_gg, law_gw,
                     normal_id, tangential_id, consts, out)

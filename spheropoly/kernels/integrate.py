@@ -11,8 +11,10 @@ One step, in order:
   4. per grain (parallel): sum its pairs' rows in list order (deterministic for any thread
      count), acceleration, integrator's post-force update (Verlet: half kick; Gear: correct),
      finiteness and overlap checks;
-  5. serial: stop on a flagged grain (each grain's share of its contacts' energy is kept in
-     step 4, per grain, for an energy ledger that does not depend on the thread count).
+  5. serial: stop on a flagged grain (each grain's share of the energy its contacts
+     dissipated is added in step 4, per grain, for an energy ledger that does not depend on
+     the thread count; the elastic share is summed the same way when asked for,
+     :func:`elastic_shares`).
 
 Integrators (2D: x, y and one angle per grain):
   VERLET  velocity Verlet (kick–drift–kick), 2nd order, symplectic for conservative forces;
@@ -115,43 +117,56 @@ def _world_vertices(g, pos, ang, g_rot, exact, shape_of, gvoff, sv, s_off, s_cnt
 
 
 @nb.njit(cache=True, inline="always")
-def _sum_pairs(g, g_pstart, g_plist, pair_out):
+def _share(pair_kind, p):
+    """A grain's share of pair p's energies: half of a grain–grain pair's (the other half goes
+    to its partner), all of a grain–wall pair's [-]."""
+    return 1.0 if pair_kind[p] == KIND_WALL else 0.5
+
+
+@nb.njit(cache=True, inline="always")
+def _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out):
+    """Grain g's force and torque from its listed pairs, their worst overlap ratio, and its
+    share of the energy they dissipated this step, summed in the order of the grain's list
+    [force, force, force·length, -, energy] (one pass over the pairs' rows: the elastic
+    share is wanted only when someone asks, :func:`elastic_shares`)."""
     fx = 0.0
     fy = 0.0
     tq = 0.0
     worst = 0.0
+    lost = 0.0
     for k in range(g_pstart[g], g_pstart[g + 1]):
         e = g_plist[k]
         if e >= 0:
-            fx += pair_out[e, 0]
-            fy += pair_out[e, 1]
-            tq += pair_out[e, 2]
-            w = pair_out[e, 6]
+            p = e
+            fx += pair_out[p, 0]
+            fy += pair_out[p, 1]
+            tq += pair_out[p, 2]
         else:
             p = -e - 1
             fx -= pair_out[p, 0]
             fy -= pair_out[p, 1]
             tq += pair_out[p, 3]
-            w = pair_out[p, 6]
+        w = pair_out[p, 6]
+        lost += _share(pair_kind, p) * pair_out[p, 4]
         if w > worst:
             worst = w
-    return fx, fy, tq, worst
+    return fx, fy, tq, worst, lost
 
 
-@nb.njit(cache=True, inline="always")
-def _energy_share(g, g_pstart, g_plist, pair_kind, pair_out):
-    """Grain ``g``'s share of its contacts' dissipated work this step and elastic energy
-    now [energy]: half of a grain–grain pair's (the other half goes to its partner), all of a
-    grain–wall pair's, in the order of the grain's list."""
-    lost = 0.0
-    elastic = 0.0
-    for k in range(g_pstart[g], g_pstart[g + 1]):
-        e = g_plist[k]
-        p = e if e >= 0 else -e - 1
-        share = 1.0 if pair_kind[p] == KIND_WALL else 0.5
-        lost += share * pair_out[p, 4]
-        elastic += share * pair_out[p, 5]
-    return lost, elastic
+@nb.njit(cache=True)
+def elastic_shares(active, g_pstart, g_plist, pair_kind, pair_out, g_energy):
+    """Each grain's share of the elastic energy of its listed pairs now, into
+    ``g_energy[:, 1]`` [energy], summed in the order of the grain's list (the same numbers
+    for any thread count). The rows must be those of the last force computation (every
+    completed kernel call leaves them so)."""
+    for g in range(active.shape[0]):
+        elastic = 0.0
+        if active[g]:
+            for k in range(g_pstart[g], g_pstart[g + 1]):
+                e = g_plist[k]
+                p = e if e >= 0 else -e - 1
+                elastic += _share(pair_kind, p) * pair_out[p, 5]
+        g_energy[g, 1] = elastic
 
 
 @nb.njit(cache=True, parallel=True)
@@ -160,7 +175,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             wv,
             sv, s_off, s_cnt, s_rad, s_bound, e_inv2, wall_a, wall_b, wall_r, walls,
             wall_on,
-            law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction, skip_far,
+            law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction, skip_far, threads,
             gear, gear_coef,
             domain, skin_rule, g_skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e, f_key, f_gap,
@@ -179,12 +194,15 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     update), then go on.
     ``counts`` = [n_pairs, n_features, rebuilds]; ``ledger`` = [-, -, stop value];
     ``g_energy`` ``[N, 2]`` = per grain, the energy its contacts dissipated since the arrays
-    were built and the elastic energy of its contacts now [energy] — half of each grain–grain
-    pair's, all of a grain–wall pair's, summed in the grain's list order, so that the totals
-    (summed in Python) do not depend on the thread count; ``diag`` receives
+    were built [energy] — half of each grain–grain pair's, all of a grain–wall pair's, summed
+    in the grain's list order, so that the totals (summed in Python) do not depend on the
+    thread count — and (written by :func:`elastic_shares`, not here) the elastic energy of
+    its contacts; ``diag`` receives
     (grain, other, pair, step) of a stop and ``ledger[2]`` its value (overlap ratio or needed
     list size).
     ``g_rot``: each grain's frame (cos θ, sin θ, θ), see :func:`_rotation`.
+    ``threads``: the numba thread count of this call (the pair loop's blocks are cut for it;
+    asked for in Python: numba's own query makes a kernel uncacheable).
     ``skip_far``: let the force kernel skip features still apart by their gap (the default;
     False is for checking that skipping changes nothing).
     ``skin_rule``, ``g_skin``: the half-skin rule and each grain's half-skin of the current
@@ -200,10 +218,12 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     first = True
     done = 0
     # for the force kernel: Δt of the laws, max_overlap_fraction, and a slack added to every
-    # pair's displacement budget — infinite turns the skip of far features off (a check)
-    consts = np.empty(3)
+    # pair's displacement budget — infinite turns the skip of far features off (a check) —,
+    # and the thread count
+    consts = np.empty(4)
     consts[1] = max_overlap_fraction
     consts[2] = 0.0 if skip_far else math.inf
+    consts[3] = threads
     while (first and compute_only) or done < steps:
         # ---- 1. pre-force update -------------------------------------------------------
         # the rebuild decision and the exit count are reductions of this same loop: every
@@ -252,8 +272,12 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                     if rotate:
                         ang[g] = gear[g, 0, 2]
                         omg[g] = gear[g, 1, 2] / dt
-                _world_vertices(g, pos, ang, g_rot, False, shape_of, gvoff, sv, s_off, s_cnt, wv)
                 s = shape_of[g]
+                # a disk's one world vertex is its centre: the force kernel reads the centre,
+                # and the list build copies it (writing it here cost a third of this loop)
+                if s_cnt[s] > 1:
+                    _world_vertices(g, pos, ang, g_rot, False, shape_of, gvoff, sv, s_off, s_cnt,
+                                    wv)
                 # the largest displacement of any point of the grain since the last build
                 # (kept as a running maximum: the force kernel's skip of far features needs a
                 # bound that never shrinks between builds)
@@ -365,13 +389,10 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
         for g in nb.prange(n):
             g_flag[g] = 0
             if not active[g]:
-                g_energy[g, 1] = 0.0
                 continue
-            fx, fy, tq, worst = _sum_pairs(g, g_pstart, g_plist, pair_out)
-            lost, elastic = _energy_share(g, g_pstart, g_plist, pair_kind, pair_out)
+            fx, fy, tq, worst, lost = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)
             if stepping:
                 g_energy[g, 0] += lost
-            g_energy[g, 1] = elastic
             ax = fx * inv_mass[g] + gx
             ay = fy * inv_mass[g] + gy
             al = tq * inv_inertia[g] if rotate else 0.0
@@ -424,7 +445,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 diag[3] = done
                 code = g_flag[g]
                 if code == OVERLAP:
-                    ledger[2] = _sum_pairs(g, g_pstart, g_plist, pair_out)[3]
+                    ledger[2] = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)[3]
                     # the partner with the deepest overlap, for the message
                     best = 0.0
                     for k in range(g_pstart[g], g_pstart[g + 1]):

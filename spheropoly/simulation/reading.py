@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 from ..kernels.contact import KIND_WALL
+from ..kernels.integrate import elastic_shares
 from .building import SKIN_HORIZON_STEPS
 
 
@@ -100,7 +101,11 @@ class StateReading:
         kin = 0.5 * float((self._mass[a] * (self._vel[a] ** 2).sum(1)).sum())
         rot = 0.5 * float((self._inertia[a] * self._omg[a] ** 2).sum())
         pot = -float((self._mass[a] * (self._pos[a] @ self.gravity)).sum())
-        elastic = math.fsum(self._g_energy[:, 1])  # exactly rounded: any order, one result
+        # each grain's share of its pairs' elastic energy (from the last force computation's
+        # rows, in list order), then summed exactly rounded: any order, one result
+        elastic_shares(self._active, self._g_pstart, self._g_plist, self._pair_kind,
+                       self._pair_out, self._g_energy)
+        elastic = math.fsum(self._g_energy[:, 1])
         dissipated = self._dissipated()
         return {"kinetic": kin, "rotational": rot, "elastic": elastic, "potential": pot,
                 "dissipated": dissipated,
