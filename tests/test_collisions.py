@@ -110,3 +110,56 @@ def test_rounded_corner_on_wall_acts_like_disk_on_wall(where):
         sim, lambda s: along_x(s, 0, reach_i=reach, wall_x=0.0), mass, m)
     assert e_measured == pytest.approx(0.8, rel=1e-3)
     assert duration == pytest.approx(m.contact_time(mass), rel=1e-2)
+
+
+def _segment_distance(p, a, b):
+    t = np.clip(np.dot(p - a, b - a) / np.dot(b - a, b - a), 0.0, 1.0)
+    return float(np.linalg.norm(p - (a + t * (b - a))))
+
+
+@pytest.mark.parametrize("partner", ["square", "wall"])
+def test_a_disk_sliding_into_a_flat_face_feels_its_centre_every_step(partner):
+    """A disk's one world vertex, its centre, is kept in the kernel's vertex array only at list
+    builds; between builds every contact with a polygon or a wall must use where the centre is
+    now. A disk sliding into a square's face (or a wall) at a slant, frictionless and
+    undamped, within one list build until the spring has pushed it off (100 steps or more):
+    after every step the force on it must be k_n δ, δ from the positions of that step (a
+    stale vertex would hold δ at its value at the build)."""
+    kn = 1e4
+    m = sp.ContactModel(normal="spring", tangential="none", kn=kn)
+    sim = sp.Simulation(model=m, gravity=(0.0, 0.0), dt=1e-4, threads=1,
+                        domain=((-20.0, -20.0), (20.0, 20.0)))
+    square = sp.shapes.rectangle(4.0, 2.0, 0.1)
+    r = 0.5
+    if partner == "square":
+        sim.add_grain(square, (0.0, 0.0), density=1e6)  # heavy: it hardly moves
+        top = 1.0 + 0.1
+    else:
+        sim.add_wall((-10.0, 0.0), (10.0, 0.0))
+        top = 0.0
+    d = sim.add_grain(sp.shapes.disk(r), (-1.0, top + r - 0.01), velocity=(2.0, -0.05))
+    rebuilds = sim.list_rebuilds
+    worst, checked = 0.0, 0
+    for _ in range(300):
+        sim.run(steps=1)
+        c = sim.contact_forces()
+        on = np.flatnonzero(c["i"] == d) if partner == "wall" else np.flatnonzero(
+            (c["i"] == d) | (c["j"] == d))
+        if len(on) == 0:  # pushed off the face
+            break
+        checked += 1
+        f = c["force"][on[0]] * (1.0 if c["i"][on[0]] == d else -1.0)  # on the disk
+        centre = sim.positions[d]
+        if partner == "square":
+            x0, y0 = sim.positions[0]
+            theta = sim.angles[0]
+            rot = np.array([[math.cos(theta), -math.sin(theta)], [math.sin(theta), math.cos(theta)]])
+            core = sim.positions[0] + square.vertices @ rot.T
+            gap = min(_segment_distance(centre, core[k], core[(k + 1) % 4]) for k in range(4))
+            delta = r + 0.1 - gap
+        else:
+            delta = r - _segment_distance(centre, np.array([-10.0, 0.0]), np.array([10.0, 0.0]))
+        assert delta > 0
+        worst = max(worst, abs(np.linalg.norm(f) - kn * delta) / (kn * delta))
+    assert sim.list_rebuilds == rebuilds, "the test must stay within one list build"
+    assert checked >= 100 and worst < 1e-9
