@@ -134,6 +134,8 @@ def main(argv=None):
     parser.add_argument("--grains", type=int, default=2000)
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--threads", type=int, action="append",
+                        help="this numba thread count only (repeatable); default: 1 and 2")
     parser.add_argument("--only", action="append", choices=SCENES,
                         help="this scene only (repeatable); default: all four")
     parser.add_argument("--out", default=str(Path(__file__).with_name("step_split")))
@@ -143,7 +145,7 @@ def main(argv=None):
     rows = {}
     for name, sim in scenes(args.grains, args.only or SCENES):
         sim.ensure_built()
-        rows[name] = [split(sim, t, args.steps, args.repeats) for t in (1, 2)]
+        rows[name] = [split(sim, t, args.steps, args.repeats) for t in (args.threads or (1, 2))]
         for r in rows[name]:
             print(name, json.dumps({k: round(v, 3) if isinstance(v, float) else v
                                     for k, v in r.items()}), flush=True)
