@@ -65,6 +65,8 @@ def _num(x, fmt=".3g"):
 
 
 def _pm(value, error, fmt=".3g"):
+    if _num(value, fmt) == "—":  # not measured: no error to give either
+        return "—"
     return f"{_num(value, fmt)} ± {_num(error, '.2g')}"
 
 

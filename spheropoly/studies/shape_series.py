@@ -253,8 +253,12 @@ def _plot(report, path):
                 label += f" (C = {f['C']:.2f} ± {f['C_error']:.2f}, k = {f['k']:.2f} ± " \
                          f"{f['k_error']:.2f})"
             ok = np.isfinite(q) & (q > 0)
-            ax2.errorbar(d[ok], q[ok], yerr=np.nan_to_num(err[ok]), fmt="o", ms=4,
-                         color=colour, capsize=3, label=label)
+            out = np.array(f.get("excluded", [False] * len(d)), dtype=bool)
+            ax2.errorbar(d[ok & ~out], q[ok & ~out], yerr=np.nan_to_num(err[ok & ~out]),
+                         fmt="o", ms=4, color=colour, capsize=3, label=label)
+            if (ok & out).any():  # left out of the fit (feed-limited): hollow
+                ax2.errorbar(d[ok & out], q[ok & out], yerr=np.nan_to_num(err[ok & out]),
+                             fmt="o", ms=4, mfc="white", color=colour, capsize=3)
             if "C" in f:
                 x = np.linspace(min(f["beverloo"]["outlets"]), max(f["beverloo"]["outlets"]),
                                 200)
@@ -267,7 +271,7 @@ def _plot(report, path):
                  f"{report['mean_compared']:g}", fontsize=10)
     ax2.set_xlabel("outlet D [grain diameters]")
     ax2.set_ylabel("flow rate Q [grains / time]")
-    ax2.set_title("Q(D) with Q = C (D − k d)^(3/2)", fontsize=10)
+    ax2.set_title("Q(D) with Q = C (D − k d)^(3/2); hollow: left out of the fit", fontsize=10)
     for a in (ax, ax2):
         a.grid(alpha=0.3)
         if a.get_legend_handles_labels()[0]:
