@@ -39,13 +39,17 @@ SMOKE = {
     "spheropoly sweep examples/beverloo_quick.toml --out beverloo-quick --workers 2": None,
     # ^ tests/test_beverloo_study.py holds it to the paper-size file's protocol
     "spheropoly sweep examples/beverloo_friction.toml --out beverloo-friction --workers 2": None,
-    # ^ tests/test_beverloo_study.py holds it to the quick file's protocol
+    "spheropoly sweep examples/beverloo_cows.toml --out beverloo-cows --workers 2": None,
+    # ^ both: tests/test_beverloo_study.py holds them to the quick file's protocol (which
+    # that file runs at smoke size through the paper-size file it copies)
     "spheropoly sweep examples/clogging_disks.toml --out clogging-disks --workers 2": None,
     "spheropoly sweep examples/shape_series_clogging.toml --out shape-series-clogging "
     "--workers 2 --clogs 15": None,
     "spheropoly sweep examples/shape_series_flow.toml --out shape-series-flow --workers 2": None,
-    "spheropoly shape-series shape-series-clogging shape-series-flow --out shape-series": None,
-    # ^ all three: tests/test_shape_series.py runs both files at smoke size and the report
+    "spheropoly shape-series shape-series-clogging shape-series-flow beverloo-cows --out "
+    "shape-series": None,
+    # ^ all three: tests/test_shape_series.py runs both files at smoke size and the report,
+    # and the report with a cow flow folder of its own
     "spheropoly shape-series": None,  # named in the prose: the same command
     # ^ tests/test_sweep.py runs this file at smoke size
     "spheropoly results collect beverloo-disks --as beverloo-disks": None,
