@@ -13,12 +13,10 @@ pile, with the step taken apart.
 
 import argparse
 import json
-import math
 import time
 from types import SimpleNamespace
 
-from spheropoly.bench_report.scaling import time_pile
-from spheropoly.shapes import load, regular_polygon
+from spheropoly.bench_report.scaling import cow_and_square, time_pile
 
 
 def main(argv=None):
@@ -28,12 +26,10 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="write the figures to this JSON file")
     args = ap.parse_args(argv)
     sizes = SimpleNamespace(relax_time=2.0, timed_steps=300, repeats=5)
-    shapes = (("square", regular_polygon(4, 1.0, 0.1), math.pi / 4),
-              ("cow", load("cow", radius=0.05), 0.0))
     rows = []
     for _ in range(args.pairs):
         pair = {}
-        for name, shape, angle in shapes:
+        for name, shape, angle in cow_and_square():
             r = time_pile(shape, args.grains, sizes, angle=angle)
             pair[name] = r
             print(f"{name}: {r['ns_per_particle_step']:.1f} ns/particle-step "

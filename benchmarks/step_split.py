@@ -33,7 +33,7 @@ import numpy as np
 from spheropoly.bench import settle_scene
 from spheropoly.kernels.broadphase import rebuild
 from spheropoly.kernels.contact import all_pair_forces
-from spheropoly.shapes import regular_polygon
+from spheropoly.bench_report.scaling import cow_and_square
 from spheropoly.thread_tuner import ThreadTuner
 
 
@@ -119,9 +119,10 @@ SCENES = ("falling disks", "settled disk", "settled rounded square", "settled co
 
 def scenes(grains, only=SCENES):
     """The scenes by name, each built and (but the falling one) settled to t = 6."""
-    # the report's pair (docs/benchmarks.md, scaling): a square rounded by 0.1 of its size
+    # the report's square (docs/benchmarks.md, scaling); the benchmark scene's cow
+    square = dict((name, shape) for name, shape, _ in cow_and_square())["square"]
     kinds = {"falling disks": "disk", "settled disk": "disk",
-             "settled rounded square": regular_polygon(4, 1.0, 0.1), "settled cow": "cow"}
+             "settled rounded square": square, "settled cow": "cow"}
     for name in only:
         sim = settle_scene(kinds[name], n=grains, threads=1)
         if name.startswith("settled"):

@@ -116,9 +116,8 @@ def test_the_width_control_is_the_paper_study_in_a_wider_silo():
         k: v for k, v in base["grains"].items() if k != "count"}
     per_width = base["grains"]["count"] / base["silo"]["width"]
     assert abs(w_base["grains"]["count"] / w_base["silo"]["width"] - per_width) < 0.02
-    assert set(w_grid["silo.outlet"]) <= set(dict((s["silo"]["outlet"], 0) for _, s in points))
-    for _, scene in w_points:
-        widened = mankoc_width(scene)["silo"]["width"]
-        assert scene["silo"]["width"] >= 1.3 * max(2.5 * scene["silo"]["outlet"],
-                                                   scene["silo"]["outlet"] + 30.0)
-        assert widened == scene["silo"]["width"]  # the rule would not widen it further
+    assert set(w_grid["silo.outlet"]) <= {s["silo"]["outlet"] for _, s in points}
+    for _, scene in w_points:  # 30 % wider than the rule's own width at its outlet
+        need = max(2.5 * scene["silo"]["outlet"], scene["silo"]["outlet"] + 30.0)
+        assert scene["silo"]["width"] >= 1.3 * need
+        assert mankoc_width(scene) is scene  # the study's rule leaves it as it is

@@ -116,8 +116,7 @@ def test_a_shape_of_its_own_flow_sweep_gets_its_figures_from_that_folder(tmp_pat
     cow = report["shapes"]["cow"]["flow"]
     assert abs(cow["C"] - 2.2) < 3 * cow["C_error"] and abs(cow["k"] - 4.0) < 3 * cow["k_error"]
     assert cow["source"] == str(cows)
-    assert "reason" in report["shapes"]["cow"]["clogging"] or not report["shapes"]["cow"][
-        "clogging"]["outlets"]
+    assert report["shapes"]["cow"]["clogging"]["outlets"] == []  # no cow in the clogging sweep
     disk = report["shapes"]["disk"]["flow"]
     assert "source" not in disk and abs(disk["C"] - LAWS["disk"][2]) < 3 * disk["C_error"]
     assert report["ordering"]["flow"]["order"][0] == "cow"  # the smallest C

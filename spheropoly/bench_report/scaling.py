@@ -82,6 +82,13 @@ def time_pile(shape, n, sizes, kn=1e5, angle=0.0):
             "grains": n, "vertices": shape.n_vertices, "threads": sim.tuner.current}
 
 
+def cow_and_square():
+    """The pair the cow / square target is measured on: (name, shape, angle on the lattice) of
+    the square rounded by 0.1 of its size and the library cow (56 vertices, r = 0.05)."""
+    return (("square", regular_polygon(4, 1.0, 0.1), math.pi / 4),
+            ("cow", load("cow", radius=0.05), 0.0))
+
+
 def measure_scaling(sizes, tick=lambda label: None):
     """Section 5: settled disks at each N; cows (56 vertices) against rounded squares at the
     same N. Targets: flat within 25 % over N, cow/square ≤ 2."""
@@ -89,10 +96,8 @@ def measure_scaling(sizes, tick=lambda label: None):
     for n in sizes.scaling_n:
         disks.append({"n": n, **time_pile(disk(0.5), n, sizes)})
         tick(f"scaling disks {n}")
-    square = regular_polygon(4, 1.0, 0.1)
-    cow = load("cow", radius=0.05)
     shapes = {}
-    for name, shape, angle in (("square", square, math.pi / 4), ("cow", cow, 0.0)):
+    for name, shape, angle in cow_and_square():
         shapes[name] = {"n": sizes.shape_n, **time_pile(shape, sizes.shape_n, sizes,
                                                         angle=angle)}
         tick(f"scaling {name}")

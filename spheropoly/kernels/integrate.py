@@ -99,6 +99,10 @@ def _rotation(g, ang, g_rot, exact):
 
 @nb.njit(cache=True, inline="always")
 def _world_vertices(g, pos, ang, g_rot, exact, shape_of, gvoff, sv, s_off, s_cnt, wv):
+    """Grain g's core vertices in the world frame into ``wv`` [length]. The step calls it for
+    polygons and pills only: a disk's one vertex is its centre, which the force kernel reads
+    from ``pos`` and the list build copies into ``wv`` (the scene-changed path calls it for
+    every grain)."""
     s = shape_of[g]
     if s_cnt[s] == 1:  # a disk: its one vertex is its centre, no trigonometry
         wv[gvoff[g], 0] = pos[g, 0]

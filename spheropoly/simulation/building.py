@@ -160,6 +160,8 @@ class SceneBuilding(StartChecks, KernelArrays):
                                           np.zeros(n - old_n, dtype=np.int8)])
         counts = self._packed.counts[shape_of]
         self._gvoff = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        # world-frame core vertices: a polygon's are current after every step; a disk's one
+        # vertex (its centre) only at list builds and refreshes (kernels.integrate)
         self._wv = np.zeros((int(counts.sum()), 2))
         self._edge_inv_len2 = _edge_inverse_squared_lengths(self._packed)
         w = self._walls

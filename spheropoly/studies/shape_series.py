@@ -157,10 +157,11 @@ def shape_series_report(clogging_dir, flow_dir, out, command=None, started=None)
     for shape in shapes:
         flow_of[shape] = next((f for f in flows if shape in _series_of(f[1])), None) or next(
             (f for f in flows if (str(f[0]), shape) in pending), flows[0])
+    # the provenance key of each flow folder: "flow", then "flow (cow)" by the shapes it gives
+    keys = ["flow"] + [_extra_key(folder, flow_of) for folder, *_ in flows[1:]]
     report = {"shapes": {}, "mean_compared": SERIES_MEAN, "resolved_z": RESOLVED_Z,
-              "sources": {"clogging": str(clogging_dir), "flow": str(flow_dirs[0])}}
-    for folder, *_ in flows[1:]:
-        report["sources"][_extra_key(folder, flow_of)] = str(folder)
+              "sources": {"clogging": str(clogging_dir),
+                          **{k: str(f[0]) for k, f in zip(keys, flows)}}}
     for shape in shapes:
         folder_f, flow_rows, flow_fits, _ = flow_of[shape]
         entry = {"clogging": _clogging_entry(shape, clog_rows, clog_laws.get(shape, {})),
@@ -183,9 +184,7 @@ def shape_series_report(clogging_dir, flow_dir, out, command=None, started=None)
     write_text_atomic(out / "shape_series.json", json.dumps(report, indent=2, default=float))
     write_csv_atomic(out / "shape_series.csv", _table(report), list(_table(report)[0]))
     _plot(report, out / "shape_series.png")
-    sources = {"clogging": clog_prov, "flow": flows[0][3]}
-    for folder, _, _, prov in flows[1:]:
-        sources[_extra_key(folder, flow_of)] = prov
+    sources = {"clogging": clog_prov, **{k: f[3] for k, f in zip(keys, flows)}}
     record_invocation(out, command or "spheropoly shape-series " + " ".join(
         map(str, [clogging_dir, *flow_dirs])) + f" --out {out}", t0, time.time() - t0,
         sources=sources)
@@ -193,7 +192,7 @@ def shape_series_report(clogging_dir, flow_dir, out, command=None, started=None)
 
 
 def _extra_key(folder, flow_of):
-    """The provenance key of a further flow folder: "flow (cow)", by the shapes it gives."""
+    """The provenance key of a further flow folder, by the shapes it gives: "flow (cow)"."""
     given = [s for s, f in flow_of.items() if f[0] == folder]
     return f"flow ({', '.join(given) or Path(folder).name})"
 
