@@ -7,7 +7,7 @@ taken apart by calling its parts on their own: for a scene in a given state, the
 ``kernels.integrate.advance`` per step (everything), of ``kernels.contact.all_pair_forces``
 alone on the same lists (the pair loop, one parallel region; less the time of the same call
 with no pairs, which is Python's call), and of
-``kernels.list_build.rebuild`` alone (times the rebuilds per step the run made). What is left
+``kernels.broadphase.rebuild`` alone (times the rebuilds per step the run made). What is left
 is the two per-grain passes (pre-force update, sums of the pairs' rows and post-force
 update) and the serial bookkeeping between them. A kernel with three empty parallel loops over
 the grains gives the fork/join cost of a step's three parallel regions. Each figure with one
@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from spheropoly.bench import settle_scene
-from spheropoly.kernels.list_build import rebuild
+from spheropoly.kernels.broadphase import rebuild
 from spheropoly.kernels.contact import all_pair_forces
 from spheropoly.bench_report.scaling import cow_and_square
 from spheropoly.thread_tuner import ThreadTuner

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import spheropoly.kernels as kernels
-from spheropoly.kernels import contact, grain_pass, integrate, laws, list_build
+from spheropoly.kernels import broadphase, contact, integrate, laws
 from kernel_state import kernel
 
 PACKAGE_KERNELS = Path(kernels.__file__).parent
@@ -22,8 +22,7 @@ def _locator(dispatcher):
     return dispatcher._cache._impl.locator
 
 
-@pytest.mark.parametrize("dispatcher", [integrate.advance, list_build.rebuild,
-                                        grain_pass.pre_force, grain_pass.post_force,
+@pytest.mark.parametrize("dispatcher", [integrate.advance, broadphase.rebuild,
                                         contact.pair_forces, laws.tangential_force])
 def test_every_kernel_is_stamped_with_all_kernel_sources(dispatcher):
     locator = _locator(dispatcher)

@@ -1,4 +1,4 @@
-"""Broadphase: grain-level Verlet pairs and vertex–edge level feature lists, grain by grain.
+"""Broadphase: cell lists, grain-level Verlet pairs and vertex–edge level feature lists.
 
 Every grain carries its own half-skin h_i, set at each build from its speed (a falling grain
 gets a wide one, a grain at rest in a pile a narrow one); pair (i, j) is listed, with its
@@ -16,8 +16,7 @@ old and new lists are both sorted by key, and a merge copies each surviving spri
 feature's state is a row of ``f_spring`` ``[F, 2]``: the spring [length] and the entry codes of
 the vertex pairs it hosts (kernels.contact), carried over together.
 
-The build that runs this for every grain (cell lists, packing, springs carried over) is
-kernels.list_build. Outputs are written into preallocated arrays; if one is too small the function returns a
+Outputs are written into preallocated arrays; if one is too small the function returns a
 nonzero code and the size it needs, and the Python side grows the arrays and calls again.
 """
 
@@ -377,3 +376,209 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
                                sn_i, grid_meta, grid_start, grid_cells, grid_edges)
         np_ += 1
     return np_, nf - f_base
+
+
+@nb.njit(cache=True, parallel=True)
+def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
+            wall_a, wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next,
+            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring,
+            old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, g_disp, scratch,
+            g_count, staging, grid_meta, grid_start, grid_cells, grid_edges):
+    """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
+
+    The features are generated once: each grain writes its pairs and features into its own
+    slot of the ``staging`` lists (tuple: pair i, j, kind, first feature, feature side,
+    vertex, edge, key, gap), a slot sized from that grain's counts at the previous build plus a
+    margin; a parallel copy then packs the slots in grain order. The few grains that
+    outgrew their slot are generated again straight into place. The lists come out the same,
+    in the same (key) order, as a serial build, for any thread count. Inactive grains
+    (``active[i] == 0``: removed from a silo) and switched-off walls (``wall_on[w] == 0``: an
+    opened gate) take no part. ``scratch`` is int64 ``[threads, 2·max vertices + N]``
+    (per-thread buffers); ``g_count`` is int64 ``[7, N + 1]``: rows 0–1 pair and feature
+    offsets, rows 2–3 each grain's counts (kept for the next build), rows 4–5 slot offsets,
+    row 6 the previous feature offsets.
+    ``domain`` = (xmin, ymin, xmax, ymax, cell size) [length].
+    ``skin_rule`` = (smallest pair skin, largest pair skin [length], horizon [time]): each
+    grain's half-skin, written to ``g_skin``, is its speed (|v| + |ω|(b − r): the fastest
+    any of its points can move) times the horizon, or its displacement ``g_disp`` over the
+    interval that ends now if larger, kept within half those bounds; equal bounds give one
+    fixed skin. The cell size must cover twice the bounding radius plus the
+    largest pair skin.
+    """
+    t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key, t_gap = staging
+    n = pos.shape[0]
+    xmin = domain[0]
+    ymin = domain[1]
+    cell = domain[4]
+    ncx = cell_head.shape[0]
+    ncy = cell_head.shape[1]
+    h_lo = 0.5 * skin_rule[0]
+    h_hi = 0.5 * skin_rule[1]
+    horizon = skin_rule[2]
+    # the light per-grain loops here are serial: a parallel loop costs a thread wake-up and
+    # seconds of compiling, more than a few µs per rebuild of serial work
+    for i in range(n):
+        # a grain that may travel far before the next build gets a gap to match: the
+        # rebuild interval is then set by the horizon, not by the fastest grain of the scene
+        s = shape_of[i]
+        speed = (math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
+                 + abs(omg[i]) * (s_bound[s] - s_rad[s]))
+        g_skin[i] = min(h_hi, max(h_lo, speed * horizon, g_disp[i]))
+        if s_cnt[s] == 1:  # a disk's world vertex, its centre, is written here only
+            wv[gvoff[i], 0] = pos[i, 0]
+            wv[gvoff[i], 1] = pos[i, 1]
+    for cx in range(ncx):
+        for cy in range(ncy):
+            cell_head[cx, cy] = -1
+    # insert in reverse so that each cell lists grains in increasing index
+    for i in range(n - 1, -1, -1):
+        if not active[i]:
+            continue
+        x = pos[i, 0]
+        y = pos[i, 1]
+        if not (x >= domain[0] and x <= domain[2] and y >= domain[1] and y <= domain[3]):
+            return OUT_OF_DOMAIN, 0, 0, i
+        cx = min(ncx - 1, int((x - xmin) / cell))
+        cy = min(ncy - 1, int((y - ymin) / cell))
+        cell_next[i] = cell_head[cx, cy]
+        cell_head[cx, cy] = i
+    max_pairs = pair_i.shape[0]
+    cap_f = f_side.shape[0]
+    maxv = (scratch.shape[1] - n) // 2
+    # slots from the previous counts, a quarter more plus a few (none fit at the first build:
+    # then every grain is generated twice, as in a two-pass build)
+    g_count[4, 0] = 0
+    g_count[5, 0] = 0
+    for i in range(n):
+        g_count[4, i + 1] = g_count[4, i] + g_count[2, i] + g_count[2, i] // 4 + 2
+        g_count[5, i + 1] = g_count[5, i] + g_count[3, i] + g_count[3, i] // 4 + 8
+    staged = g_count[4, n] <= t_pi.shape[0] and g_count[5, n] <= t_side.shape[0]
+    # typed values, not literals, for _grain_lists: one compiled copy for all three calls
+    # (see the note in _grain_lists)
+    yes = np.bool_(True)
+    no = np.bool_(False)
+    zero = np.int64(0)
+    for i in nb.prange(n):
+        g_count[2, i] = 0
+        g_count[3, i] = 0
+        if not active[i]:
+            continue
+        t = nb.get_thread_id()
+        if staged:
+            np_i, nf_i = _grain_lists(
+                np.int64(i), yes, g_count[4, i], g_count[5, i], pos, g_rot, active, shape_of,
+                gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+                cell_head, cell_next, g_skin, t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key,
+                t_gap, g_count[4, i + 1], g_count[5, i + 1], scratch[t, :maxv],
+                scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:], grid_meta, grid_start,
+                grid_cells, grid_edges)
+        else:
+            np_i, nf_i = _grain_lists(
+                np.int64(i), no, zero, zero, pos, g_rot, active, shape_of, gvoff, wv, s_cnt,
+                s_rad, s_bound,
+                wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, g_skin,
+                pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, zero, zero,
+                scratch[t, :maxv], scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:],
+                grid_meta, grid_start, grid_cells, grid_edges)
+        g_count[2, i] = np_i
+        g_count[3, i] = nf_i
+    for i in range(n + 1):  # the old list's per-grain offsets, for carrying springs over
+        g_count[6, i] = g_count[1, i]
+    g_count[0, 0] = 0
+    g_count[1, 0] = 0
+    for i in range(n):
+        g_count[0, i + 1] = g_count[0, i] + g_count[2, i]
+        g_count[1, i + 1] = g_count[1, i] + g_count[3, i]
+    np_ = g_count[0, n]
+    nf = g_count[1, n]
+    if np_ > max_pairs or 2 * np_ > g_plist.shape[0]:
+        return OVERFLOW_PAIRS, np_, nf, -1
+    if nf > cap_f:
+        return OVERFLOW_FEATURES, np_, nf, -1
+    # pack the slots in grain order; grains that outgrew theirs are generated in place
+    for i in nb.prange(n):
+        if not active[i]:
+            continue
+        fits = (staged and g_count[2, i] <= g_count[4, i + 1] - g_count[4, i]
+                and g_count[3, i] <= g_count[5, i + 1] - g_count[5, i])
+        if fits:
+            p0 = g_count[4, i]
+            q0 = g_count[0, i]
+            shift = g_count[1, i] - g_count[5, i]
+            for a in range(g_count[2, i]):
+                pair_i[q0 + a] = t_pi[p0 + a]
+                pair_j[q0 + a] = t_pj[p0 + a]
+                pair_kind[q0 + a] = t_pk[p0 + a]
+                f_start[q0 + a] = t_fs[p0 + a] + shift
+            f0 = g_count[5, i]
+            h0 = g_count[1, i]
+            for a in range(g_count[3, i]):
+                f_side[h0 + a] = t_side[f0 + a]
+                f_v[h0 + a] = t_v[f0 + a]
+                f_e[h0 + a] = t_e[f0 + a]
+                f_key[h0 + a] = t_key[f0 + a]
+                f_gap[h0 + a] = t_gap[f0 + a]
+        else:
+            t = nb.get_thread_id()
+            _grain_lists(
+                np.int64(i), yes, g_count[0, i], g_count[1, i], pos, g_rot, active, shape_of,
+                gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+                cell_head, cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
+                f_e, f_key, f_gap, max_pairs, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv],
+                scratch[t, 2 * maxv:], grid_meta, grid_start, grid_cells, grid_edges)
+    f_start[np_] = nf
+    # carry tangential springs over by key. Both lists are sorted and a grain's features
+    # (keys starting with its index) are one run in each: merge the runs grain by grain. If
+    # the old offsets do not describe the old list (lists reallocated, grains added), a
+    # binary search over the whole old list per feature.
+    if g_count[6, n] == n_old:
+        for i in nb.prange(n):
+            a = g_count[6, i]
+            a_end = g_count[6, i + 1]
+            for f in range(g_count[1, i], g_count[1, i + 1]):
+                key = f_key[f]
+                while a < a_end and old_key[a] < key:
+                    a += 1
+                # a feature apart now has no spring and no vertex pair within reach (the
+                # force kernel would zero them in this step, and it may skip the feature)
+                keep = a < a_end and old_key[a] == key and f_gap[f] <= 0.0
+                f_spring[f, 0] = old_spring[a, 0] if keep else 0.0
+                f_spring[f, 1] = old_spring[a, 1] if keep else 0.0
+    else:  # rare: the lists were reallocated or grains added
+        for f in range(nf):
+            key = f_key[f]
+            lo = 0
+            hi = n_old
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if old_key[mid] < key:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            keep = lo < n_old and old_key[lo] == key and f_gap[f] <= 0.0
+            f_spring[f, 0] = old_spring[lo, 0] if keep else 0.0
+            f_spring[f, 1] = old_spring[lo, 1] if keep else 0.0
+    # per-grain CSR of pairs (entry p ≥ 0: grain is i of pair p; −p−1: grain is j)
+    for g in range(n + 1):
+        g_pstart[g] = 0
+    for p in range(np_):
+        g_pstart[pair_i[p] + 1] += 1
+        if pair_kind[p] == KIND_GRAIN:
+            g_pstart[pair_j[p] + 1] += 1
+    for g in range(n):
+        g_pstart[g + 1] += g_pstart[g]
+    fill = g_count[4]  # reuse the slot offsets as per-grain fill cursors
+    for g in range(n):
+        fill[g] = g_pstart[g]
+    for p in range(np_):
+        g_plist[fill[pair_i[p]]] = p
+        fill[pair_i[p]] += 1
+        if pair_kind[p] == KIND_GRAIN:
+            g_plist[fill[pair_j[p]]] = -p - 1
+            fill[pair_j[p]] += 1
+    for g in range(n):
+        pos_ref[g, 0] = pos[g, 0]
+        pos_ref[g, 1] = pos[g, 1]
+        ang_ref[g] = ang[g]
+        g_disp[g] = 0.0  # the largest displacement since this build, kept by the step loop
+    return OK, np_, nf, -1

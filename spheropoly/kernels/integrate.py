@@ -1,4 +1,4 @@
-"""The step loop: a chunk of steps in numba, from the integrators' passes to the stop codes.
+"""The step loop: integrators for translation and rotation, run for a chunk of steps in numba.
 
 One step, in order:
   1. per grain (parallel): integrator's pre-force update (Verlet: half kick + drift; Euler:
@@ -16,9 +16,13 @@ One step, in order:
      the thread count; the elastic share is summed the same way when asked for,
      :func:`elastic_shares`).
 
-The per-grain passes (steps 1 and 4) and the integrators are in kernels.grain_pass; the pair
-loop in kernels.contact; the list build in kernels.broadphase. This loop is compiled by
-numba's plain pipeline: its three parallel regions are small functions of their own.
+Integrators (2D: x, y and one angle per grain):
+  VERLET  velocity Verlet (kick–drift–kick), 2nd order, symplectic for conservative forces;
+          velocity-dependent forces see v(t+Δt) ≈ v(t) + a(t)Δt, so they stay 2nd order.
+  GEAR5   Gear predictor–corrector with 6 values (r … d⁵r/dt⁵), corrector coefficients for
+          2nd-order equations (Allen & Tildesley, Computer Simulation of Liquids, App. E):
+          3/16 (3/20 with velocity-dependent forces), 251/360, 1, 11/18, 1/6, 1/60.
+  EULER   semi-implicit (symplectic) Euler: v ← v + aΔt, x ← x + vΔt; 1st order.
 
 Nothing here raises: problems are returned as a code with the grain, pair and step.
 """
@@ -29,22 +33,147 @@ import numba as nb
 import numpy as np
 
 from .broadphase import OK as REBUILD_OK
+from .broadphase import rebuild
 from .contact import KIND_WALL, all_pair_forces, pair_damping
-# the integrator ids and Gear coefficients are named here too, for the layer above
-from .grain_pass import (EULER, GEAR5, GEAR_COEF, GEAR_COEF_DAMPED, NONFINITE,  # noqa: F401
-                         OVERLAP, VERLET, _sum_pairs, _world_vertices, elastic_shares,
-                         post_force, pre_force)
-from .list_build import rebuild
 
-# stop codes returned by advance() (NONFINITE = 1 and OVERLAP = 2 are the per-grain flags of
-# kernels.grain_pass)
+VERLET = 0
+GEAR5 = 1
+EULER = 2
+
+# stop codes returned by advance()
 RUNNING = 0
+NONFINITE = 1
+OVERLAP = 2
 LIST_OVERFLOW = 3
 OUT_OF_DOMAIN = 4
 EVENT_OVERFLOW = 5
 
+GEAR_COEF = np.array([3.0 / 16.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
+GEAR_COEF_DAMPED = np.array([3.0 / 20.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
+
+
+# 1/k! for the Taylor series of cos and sin in _rotation
+_INV_FACT3 = 1.0 / 6.0
+_INV_FACT4 = 1.0 / 24.0
+_INV_FACT5 = 1.0 / 120.0
+_INV_FACT6 = 1.0 / 720.0
+_INV_FACT7 = 1.0 / 5040.0
+
+
+@nb.njit(cache=True, inline="always")
+def _rotation(g, ang, g_rot, exact):
+    """(cos θ, sin θ) of grain g, kept in ``g_rot[g]`` = (cos, sin, θ it belongs to).
+
+    Per step the frame is turned by the rotation since, Δθ = θ − θ_last: for |Δθ| < 0.03 rad
+    with cos Δθ and sin Δθ from their Taylor series (remainders below 2e-17), then brought
+    back to unit length by one Newton step — no libm sincos per grain per step (settled pile
+    of 2000 hexagons: 212 → 197 µs per step). Whatever changes θ (an integrator, a user), the
+    frame follows it; larger turns and ``exact`` take cos θ and sin θ directly. Rounding moves
+    the frame off θ by ~1e-16 rad per step, below the rounding of θ itself (ulp(θ) ≥ 1e-16
+    for |θ| ≥ 1).
+    """
+    d = ang[g] - g_rot[g, 2]
+    if exact or abs(d) >= 0.03:
+        c = math.cos(ang[g])
+        s = math.sin(ang[g])
+    elif d != 0.0:
+        d2 = d * d
+        # Horner with the reciprocal factorials as constants: LLVM keeps a division by 12.0
+        # a division (it is not exact), five of them per grain per step
+        cd = 1.0 - d2 * (0.5 - d2 * (_INV_FACT4 - d2 * _INV_FACT6))
+        sd = d * (1.0 - d2 * (_INV_FACT3 - d2 * (_INV_FACT5 - d2 * _INV_FACT7)))
+        c0 = g_rot[g, 0]
+        s0 = g_rot[g, 1]
+        c = c0 * cd - s0 * sd
+        s = s0 * cd + c0 * sd
+        k = 1.5 - 0.5 * (c * c + s * s)  # 1/√(c² + s²) to O((c² + s² − 1)²)
+        c *= k
+        s *= k
+    else:
+        return g_rot[g, 0], g_rot[g, 1]
+    g_rot[g, 0] = c
+    g_rot[g, 1] = s
+    g_rot[g, 2] = ang[g]
+    return c, s
+
+
+@nb.njit(cache=True, inline="always")
+def _world_vertices(g, pos, ang, g_rot, exact, shape_of, gvoff, sv, s_off, s_cnt, wv):
+    """Grain g's core vertices in the world frame into ``wv`` [length]. The step calls it for
+    polygons and pills only: a disk's one vertex is its centre, which the force kernel reads
+    from ``pos`` and the list build copies into ``wv`` (the scene-changed path calls it for
+    every grain)."""
+    s = shape_of[g]
+    if s_cnt[s] == 1:  # a disk: its one vertex is its centre, no trigonometry
+        wv[gvoff[g], 0] = pos[g, 0]
+        wv[gvoff[g], 1] = pos[g, 1]
+        return
+    c, sn = _rotation(g, ang, g_rot, exact)
+    x = pos[g, 0]
+    y = pos[g, 1]
+    base = s_off[s]
+    out = gvoff[g]
+    for k in range(s_cnt[s]):
+        bx = sv[base + k, 0]
+        by = sv[base + k, 1]
+        wv[out + k, 0] = x + c * bx - sn * by
+        wv[out + k, 1] = y + sn * bx + c * by
+
+
+@nb.njit(cache=True, inline="always")
+def _share(pair_kind, p):
+    """A grain's share of pair p's energies: half of a grain–grain pair's (the other half goes
+    to its partner), all of a grain–wall pair's [-]."""
+    return 1.0 if pair_kind[p] == KIND_WALL else 0.5
+
+
+@nb.njit(cache=True, inline="always")
+def _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out):
+    """Grain g's force and torque from its listed pairs, their worst overlap ratio, and its
+    share of the energy they dissipated this step, summed in the order of the grain's list
+    [force, force, force·length, -, energy] (one pass over the pairs' rows: the elastic
+    share is wanted only when someone asks, :func:`elastic_shares`)."""
+    fx = 0.0
+    fy = 0.0
+    tq = 0.0
+    worst = 0.0
+    lost = 0.0
+    for k in range(g_pstart[g], g_pstart[g + 1]):
+        e = g_plist[k]
+        if e >= 0:
+            p = e
+            fx += pair_out[p, 0]
+            fy += pair_out[p, 1]
+            tq += pair_out[p, 2]
+        else:
+            p = -e - 1
+            fx -= pair_out[p, 0]
+            fy -= pair_out[p, 1]
+            tq += pair_out[p, 3]
+        w = pair_out[p, 6]
+        lost += _share(pair_kind, p) * pair_out[p, 4]
+        if w > worst:
+            worst = w
+    return fx, fy, tq, worst, lost
+
 
 @nb.njit(cache=True)
+def elastic_shares(active, g_pstart, g_plist, pair_kind, pair_out, g_energy):
+    """Each grain's share of the elastic energy of its listed pairs now, into
+    ``g_energy[:, 1]`` [energy], summed in the order of the grain's list (the same numbers
+    for any thread count). The rows must be those of the last force computation (every
+    completed kernel call leaves them so)."""
+    for g in range(active.shape[0]):
+        elastic = 0.0
+        if active[g]:
+            for k in range(g_pstart[g], g_pstart[g + 1]):
+                e = g_plist[k]
+                p = e if e >= 0 else -e - 1
+                elastic += _share(pair_kind, p) * pair_out[p, 5]
+        g_energy[g, 1] = elastic
+
+
+@nb.njit(cache=True, parallel=True)
 def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             pos, ang, g_rot, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff,
             wv,
@@ -81,11 +210,12 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     ``skip_far``: let the force kernel skip features still apart by their gap (the default;
     False is for checking that skipping changes nothing).
     ``skin_rule``, ``g_skin``: the half-skin rule and each grain's half-skin of the current
-    lists (see kernels.list_build.rebuild) [length, length, time], [length].
+    lists (see kernels.broadphase.rebuild) [length, length, time], [length].
     """
     n = pos.shape[0]
     gx = gravity[0]
     gy = gravity[1]
+    half = 0.5 * dt
     compute_only = mode == 1
     resume = mode == 2
     steps = 0 if compute_only else n_steps
@@ -98,26 +228,76 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     consts[1] = max_overlap_fraction
     consts[2] = 0.0 if skip_far else math.inf
     consts[3] = threads
-    # the per-grain passes: one block of grains per thread, each block's totals in a row
-    blocks = max(1, threads)
-    red = np.zeros((blocks, 4))
     while (first and compute_only) or done < steps:
         # ---- 1. pre-force update -------------------------------------------------------
-        # the rebuild decision and the exit count are totals of this same pass: every
+        # the rebuild decision and the exit count are reductions of this same loop: every
         # parallel region costs a thread wake-up (~2.5 µs), a sizeable share of a disk step
         moved = 0  # grains beyond their half-skin
         beyond = 0  # grains beyond their whole skin (the gap to a wall)
         low = math.inf  # the smallest slack h_i − displacement_i
         crossings = 0
         if not (first and (compute_only or resume)):
-            pre_force(blocks, integrator, dt, rotate, pos, ang, g_rot, vel, omg, acc, alp, active,
-                      shape_of, gvoff, wv, sv, s_off, s_cnt, s_rad, s_bound, gear, pos_ref,
-                      ang_ref, g_disp, g_skin, exit_y, exit_enabled, exited, g_cross, red)
-            for b in range(blocks):
-                moved += int(red[b, 0])
-                beyond += int(red[b, 1])
-                low = min(low, red[b, 2])
-                crossings += int(red[b, 3])
+            for g in nb.prange(n):
+                g_cross[g] = -1.0
+                if not active[g]:
+                    g_disp[g] = 0.0
+                    continue
+                y_old = pos[g, 1]
+                if integrator == VERLET:
+                    vel[g, 0] += half * acc[g, 0]
+                    vel[g, 1] += half * acc[g, 1]
+                    pos[g, 0] += dt * vel[g, 0]
+                    pos[g, 1] += dt * vel[g, 1]
+                    # forces see v(t+Δt) predicted to O(Δt²), not the half-step velocity:
+                    # keeps velocity-dependent laws (dashpot, friction) second order
+                    vel[g, 0] += half * acc[g, 0]
+                    vel[g, 1] += half * acc[g, 1]
+                    if rotate:
+                        omg[g] += half * alp[g]
+                        ang[g] += dt * omg[g]
+                        omg[g] += half * alp[g]
+                elif integrator == EULER:
+                    vel[g, 0] += dt * acc[g, 0]
+                    vel[g, 1] += dt * acc[g, 1]
+                    pos[g, 0] += dt * vel[g, 0]
+                    pos[g, 1] += dt * vel[g, 1]
+                    if rotate:
+                        omg[g] += dt * alp[g]
+                        ang[g] += dt * omg[g]
+                else:  # GEAR5 predictor (Pascal triangle on scaled derivatives)
+                    for c in range(3):
+                        for k in range(5):
+                            for m in range(4, k - 1, -1):
+                                gear[g, m, c] += gear[g, m + 1, c]
+                    pos[g, 0] = gear[g, 0, 0]
+                    pos[g, 1] = gear[g, 0, 1]
+                    vel[g, 0] = gear[g, 1, 0] / dt
+                    vel[g, 1] = gear[g, 1, 1] / dt
+                    if rotate:
+                        ang[g] = gear[g, 0, 2]
+                        omg[g] = gear[g, 1, 2] / dt
+                s = shape_of[g]
+                # a disk's one world vertex is its centre: the force kernel reads the centre,
+                # and the list build copies it (writing it here cost a third of this loop)
+                if s_cnt[s] > 1:
+                    _world_vertices(g, pos, ang, g_rot, False, shape_of, gvoff, sv, s_off, s_cnt,
+                                    wv)
+                # the largest displacement of any point of the grain since the last build
+                # (kept as a running maximum: the force kernel's skip of far features needs a
+                # bound that never shrinks between builds)
+                disp = (math.sqrt((pos[g, 0] - pos_ref[g, 0]) ** 2
+                                  + (pos[g, 1] - pos_ref[g, 1]) ** 2)
+                        + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
+                g_disp[g] = max(g_disp[g], disp)
+                slack = g_skin[g] - g_disp[g]
+                if slack < 0.0:
+                    moved += 1
+                    if slack < -g_skin[g]:
+                        beyond += 1
+                low = min(low, slack)
+                if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
+                    g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
+                    crossings += 1
         elif first and resume:  # an event overflow interrupted the step: its crossings wait
             for g in range(n):
                 if g_cross[g] >= 0.0:
@@ -208,12 +388,60 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                         s_cnt, s_rad, e_inv2, walls, law_gg, law_gw, normal_id,
                         tangential_id, consts, pair_out)
         # ---- 4. accelerations and post-force update -------------------------------------
-        post_force(blocks, integrator, dt, rotate, first and compute_only, gx, gy, pos, ang, vel,
-                   omg, acc, alp, inv_mass, inv_inertia, active, gear, gear_coef, g_pstart,
-                   g_plist, pair_kind, pair_out, g_flag, g_energy, red)
         flagged = 0
-        for b in range(blocks):
-            flagged += int(red[b, 0])
+        stepping = not (first and compute_only)
+        for g in nb.prange(n):
+            g_flag[g] = 0
+            if not active[g]:
+                continue
+            fx, fy, tq, worst, lost = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)
+            if stepping:
+                g_energy[g, 0] += lost
+            ax = fx * inv_mass[g] + gx
+            ay = fy * inv_mass[g] + gy
+            al = tq * inv_inertia[g] if rotate else 0.0
+            if first and compute_only:
+                acc[g, 0] = ax
+                acc[g, 1] = ay
+                alp[g] = al
+            elif integrator == VERLET:
+                # undo the prediction's half kick with the old acceleration, kick with the new
+                vel[g, 0] += half * (ax - acc[g, 0])
+                vel[g, 1] += half * (ay - acc[g, 1])
+                omg[g] += half * (al - alp[g])
+                acc[g, 0] = ax
+                acc[g, 1] = ay
+                alp[g] = al
+            elif integrator == EULER:
+                acc[g, 0] = ax
+                acc[g, 1] = ay
+                alp[g] = al
+            else:  # GEAR5 corrector
+                a_now = (ax, ay, al)
+                for c in range(3 if rotate else 2):
+                    corr = a_now[c] * half * dt - gear[g, 2, c]
+                    for k in range(6):
+                        gear[g, k, c] += gear_coef[k] * corr
+                acc[g, 0] = ax
+                acc[g, 1] = ay
+                alp[g] = al
+                pos[g, 0] = gear[g, 0, 0]
+                pos[g, 1] = gear[g, 0, 1]
+                vel[g, 0] = gear[g, 1, 0] / dt
+                vel[g, 1] = gear[g, 1, 1] / dt
+                if rotate:
+                    ang[g] = gear[g, 0, 2]
+                    omg[g] = gear[g, 1, 2] / dt
+            ok = (math.isfinite(pos[g, 0]) and math.isfinite(pos[g, 1])
+                  and math.isfinite(vel[g, 0]) and math.isfinite(vel[g, 1])
+                  and math.isfinite(ang[g]) and math.isfinite(omg[g]) and math.isfinite(ax)
+                  and math.isfinite(ay))
+            if not ok:
+                g_flag[g] = NONFINITE
+                flagged += 1
+            elif worst > 1.0:
+                g_flag[g] = OVERLAP
+                flagged += 1
         # ---- 5. stop on trouble; energy ledger ------------------------------------------
         for g in range(n if flagged > 0 else 0):
             if g_flag[g] != 0:

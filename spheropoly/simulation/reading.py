@@ -6,7 +6,7 @@ import math
 import numpy as np
 
 from ..kernels.contact import KIND_WALL
-from ..kernels.grain_pass import elastic_shares
+from ..kernels.integrate import elastic_shares
 from .building import SKIN_HORIZON_STEPS
 
 
