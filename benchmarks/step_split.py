@@ -4,7 +4,7 @@
 
 numba's compiled code shows as bare addresses in a sampling profiler here, so the step is
 taken apart by calling its parts on their own: for a scene in a given state, the time of
-``kernels.integrate.advance`` per step (everything), of ``kernels.contact.all_pair_forces``
+``kernels.integrate.advance`` per step (everything), of ``kernels.pair_loop.all_pair_forces``
 alone on the same lists (the pair loop, one parallel region; less the time of the same call
 with no pairs, which is Python's call), and of
 ``kernels.broadphase.rebuild`` alone (times the rebuilds per step the run made). What is left
@@ -32,7 +32,7 @@ import numpy as np
 
 from spheropoly.bench import settle_scene
 from spheropoly.kernels.broadphase import rebuild
-from spheropoly.kernels.contact import all_pair_forces
+from spheropoly.kernels.pair_loop import all_pair_forces
 from spheropoly.bench_report.scaling import cow_and_square
 from spheropoly.thread_tuner import ThreadTuner
 
@@ -51,11 +51,13 @@ def _three_regions(a, steps):
 
 def _pair_args(sim):
     # Δt = 0: springs not advanced; the thread count of this call
-    consts = np.array([0.0, sim.max_overlap_fraction, 0.0, numba.get_num_threads()])
+    consts = np.array([0.0, sim.max_overlap_fraction, 0.0, numba.get_num_threads(),
+                       1.0 if sim.disks_only_path() else 0.0])
     return (int(sim._counts[0]), sim._pair_i, sim._pair_j, sim._pair_kind, sim._pair_gamma,
             sim._f_start, sim._f_side, sim._f_v, sim._f_e, sim._f_gap, sim._f_spring, sim._pos,
             sim._vel, sim._omg, sim._g_disp, sim._shape_of, sim._gvoff, sim._wv,
-            sim._packed.offsets, sim._packed.counts, sim._packed.radii, sim._edge_inv_len2,
+            sim._packed.offsets, sim._packed.counts, sim._packed.radii, sim._g_rad,
+            sim._edge_inv_len2,
             sim._wall_rows, sim.model.params(), sim.wall_model.params(), sim.model.normal_id,
             sim.model.tangential_id, consts, sim._pair_out)
 
@@ -95,7 +97,7 @@ def split(sim, threads, steps, repeats):
     rebuilds_per_step = (int(sim._counts[2]) - r0) / steps
     numba.set_num_threads(threads)
     args = _pair_args(sim)
-    empty = (0,) + args[1:]  # the cost of the call itself (unboxing 29 arguments), taken off
+    empty = (0,) + args[1:]  # the cost of the call itself (unboxing 30 arguments), taken off
     pairs = (_median_time(lambda: all_pair_forces(*args), repeats)
              - _median_time(lambda: all_pair_forces(*empty), repeats))
     numba.set_num_threads(threads)

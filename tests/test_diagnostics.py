@@ -108,7 +108,9 @@ def test_kernel_choice_reports_the_cheapest_exact_path():
     frictionless = sp.Simulation(model=MODEL)
     frictionless.add_grain(DISK, (0, 0))
     choice = frictionless.kernel_choice()
-    assert choice["contact_path"] == "disk–disk fast path"
+    assert choice["contact_path"] == "disks only (no shape lookups)"
+    frictionless.specialised_paths = False  # the check: general dispatch, disk pairs fast
+    assert frictionless.kernel_choice()["contact_path"] == "disk–disk fast path"
     assert choice["rotation"] is False and choice["tangential_history"] is False
     friction = sp.ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=1e5,
                                restitution=0.5, mu=0.5)

@@ -32,10 +32,8 @@ Everything here is numba, on flat arrays; nothing raises.
 import math
 
 import numba as nb
-import numpy as np
 
-from .laws import (damping_coefficient, dissipated_energy, normal_force_damped, stored_energy,
-                 tangential_force)
+from .laws import dissipated_energy, normal_force_damped, stored_energy, tangential_force
 from .options import HOT
 
 KIND_GRAIN = 0
@@ -257,7 +255,7 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, ri, rj, law, gamma, normal_i
 @nb.njit(**HOT)
 def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e, f_gap,
                 f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
-                e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
+                g_rad, e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
     """Sum the contact forces of each pair p of ``p0`` … ``p1`` − 1 into ``out[p]``.
 
     ``pair_gamma[p]``: the pair's damping coefficient [force·time/length]
@@ -272,7 +270,11 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
     three, to keep the argument list short (CPython passes a call of more than 30 arguments
     as ``*args``); for the same reason ``consts`` = (Δt of the laws [time],
     max_overlap_fraction [-], slack added to the displacement budget below [length]: 0, or ∞
-    to skip nothing; and, for :func:`all_pair_forces`, the thread count).
+    to skip nothing; for kernels.pair_loop.all_pair_forces, the thread count; and 1 if every
+    grain is a disk, else 0). ``g_rad``: each grain's sweep radius [length]. With every grain
+    a disk the grain–grain pairs go to the disk path without looking up the two shapes (four
+    dependent loads per pair: settled pile of 2000 disks, ~20 % of the pair loop); the
+    numbers are the same.
     ``f_gap``: each feature's gap at the last list build [length]; ``g_disp``: the largest
     displacement of any point of each grain since that build [length]. The distance from a
     vertex to a segment changes by at most the two bodies' displacements, so a feature whose
@@ -281,10 +283,15 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
     """
     dt = consts[0]
     max_overlap_fraction = consts[1]
+    disks_only = consts[4] > 0.0  # every grain a disk: no shape to look up (see below)
     for p in range(p0, p1):
         i = pair_i[p]
         j = pair_j[p]
         kind = pair_kind[p]
+        if kind == KIND_GRAIN and disks_only:
+            _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, g_rad[i], g_rad[j], law_gg,
+                       pair_gamma[p], normal_id, tangential_id, dt, max_overlap_fraction, out)
+            continue
         if kind == KIND_GRAIN and s_cnt[shape_of[i]] == 1 and s_cnt[shape_of[j]] == 1:
             _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, s_rad[shape_of[i]],
                        s_rad[shape_of[j]], law_gg, pair_gamma[p], normal_id, tangential_id, dt,
@@ -550,51 +557,3 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
             worst = worst / allowed if allowed > 0.0 else math.inf
         out[p, 6] = worst
         out[p, 7] = active
-
-
-@nb.njit(**HOT)
-def pair_damping(n_pairs, pair_i, pair_j, pair_kind, inv_mass, law_gg, law_gw, pair_gamma):
-    """Each listed pair's damping coefficient γ_n = 2ζ√(m* k_n) (or the γ_n given)
-    [force·time/length], m* = 1/(1/m_i + 1/m_j) (a wall: m_i), into ``pair_gamma``.
-
-    Constant while a pair is listed: computed once per list build, not per contact and step
-    (a square root and a division per contact; in a settled pile most listed pairs touch).
-    """
-    for p in range(n_pairs):
-        i = pair_i[p]
-        if pair_kind[p] == KIND_GRAIN:
-            inv_m = inv_mass[i] + inv_mass[pair_j[p]]
-            law = law_gg
-        else:
-            inv_m = inv_mass[i]
-            law = law_gw
-        pair_gamma[p] = damping_coefficient(law, 1.0 / inv_m if inv_m > 0.0 else 0.0)
-
-
-# the fewest pairs per block of the parallel pair loop. A block is one call of pair_forces,
-# whose ~30 array arguments cost ~0.35 µs to pass (5 ns a pair at 64 pairs a block, settled
-# disks): the loop makes four blocks per thread, none smaller than this
-PAIR_BLOCK = 64
-BLOCKS_PER_THREAD = 4
-
-
-@nb.njit(cache=True, parallel=True)
-def all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e,
-                    f_gap, f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off, s_cnt,
-                    s_rad, e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
-    """:func:`pair_forces` of pairs 0 … ``n_pairs`` − 1, in parallel blocks (each pair
-    into its own row of ``out``: no atomics, the same result for any thread count and block).
-
-    Blocks, each a call: numba's parallel passes (fusion, pre-lowering, lowering) grow faster
-    than linearly with a loop's body, and the contact code inlined into a parallel loop was
-    the largest part of a cold compile (77 s for this loop alone). The block function is
-    compiled by the plain pipeline; a few large blocks per thread keep its calls cheap.
-    """
-    size = max(PAIR_BLOCK, -(-n_pairs // (BLOCKS_PER_THREAD * max(1, int(consts[3])))))
-    n_blocks = (n_pairs + size - 1) // size
-    for b in nb.prange(n_blocks):
-        p0 = np.int64(b) * size
-        pair_forces(p0, min(p0 + size, np.int64(n_pairs)), pair_i, pair_j, pair_kind,
-                    pair_gamma, f_start, f_side, f_v, f_e, f_gap, f_spring, pos, vel, omg, g_disp,
-                    shape_of, gvoff, wv, s_off, s_cnt, s_rad, e_inv2, walls, law_gg, law_gw,
-                    normal_id, tangential_id, consts, out)

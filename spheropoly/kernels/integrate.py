@@ -34,7 +34,8 @@ import numpy as np
 
 from .broadphase import OK as REBUILD_OK
 from .broadphase import rebuild
-from .contact import KIND_WALL, all_pair_forces, pair_damping
+from .contact import KIND_WALL
+from .pair_loop import all_pair_forces, pair_damping
 
 VERLET = 0
 GEAR5 = 1
@@ -177,9 +178,10 @@ def elastic_shares(active, g_pstart, g_plist, pair_kind, pair_out, g_energy):
 def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             pos, ang, g_rot, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff,
             wv,
-            sv, s_off, s_cnt, s_rad, s_bound, e_inv2, wall_a, wall_b, wall_r, walls,
+            sv, s_off, s_cnt, s_rad, s_bound, g_rad, e_inv2, wall_a, wall_b, wall_r, walls,
             wall_on,
             law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction, skip_far, threads,
+            disks_only,
             gear, gear_coef,
             domain, skin_rule, g_skin, cell_head, cell_next,
             pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e, f_key, f_gap,
@@ -205,6 +207,9 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     (grain, other, pair, step) of a stop and ``ledger[2]`` its value (overlap ratio or needed
     list size).
     ``g_rot``: each grain's frame (cos θ, sin θ, θ), see :func:`_rotation`.
+    ``g_rad``: each grain's sweep radius [length]; ``disks_only``: every grain is a disk, so
+    the pair loop takes the disk path without looking up shapes (kernels.contact.pair_forces;
+    False takes the general dispatch, the same numbers: a check).
     ``threads``: the numba thread count of this call (the pair loop's blocks are cut for it;
     asked for in Python: numba's own query makes a kernel uncacheable).
     ``skip_far``: let the force kernel skip features still apart by their gap (the default;
@@ -223,11 +228,12 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     done = 0
     # for the force kernel: Δt of the laws, max_overlap_fraction, and a slack added to every
     # pair's displacement budget — infinite turns the skip of far features off (a check) —,
-    # and the thread count
-    consts = np.empty(4)
+    # the thread count, and whether every grain is a disk
+    consts = np.empty(5)
     consts[1] = max_overlap_fraction
     consts[2] = 0.0 if skip_far else math.inf
     consts[3] = threads
+    consts[4] = 1.0 if disks_only else 0.0
     while (first and compute_only) or done < steps:
         # ---- 1. pre-force update -------------------------------------------------------
         # the rebuild decision and the exit count are reductions of this same loop: every
@@ -385,7 +391,7 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
         consts[0] = 0.0 if (first and compute_only) else dt
         all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v,
                         f_e, f_gap, f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off,
-                        s_cnt, s_rad, e_inv2, walls, law_gg, law_gw, normal_id,
+                        s_cnt, s_rad, g_rad, e_inv2, walls, law_gg, law_gw, normal_id,
                         tangential_id, consts, pair_out)
         # ---- 4. accelerations and post-force update -------------------------------------
         flagged = 0

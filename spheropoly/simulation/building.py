@@ -152,6 +152,7 @@ class SceneBuilding(StartChecks, KernelArrays):
         self._alp = np.zeros(n)
         self._inv_mass = 1.0 / self._mass
         self._inv_inertia = 1.0 / self._inertia
+        self._g_rad = self._packed.radii[shape_of]  # each grain's sweep radius
         old_n = len(getattr(self, "_active", ()))
         if old_n != n:  # new grains are active and have not exited; old ones keep their state
             self._active = np.concatenate([getattr(self, "_active", np.zeros(0, np.int8)),

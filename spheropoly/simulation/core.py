@@ -9,7 +9,7 @@
 import numpy as np
 
 from ..errors import ConfigError
-from ..kernels.contact import pair_damping
+from ..kernels.pair_loop import pair_damping
 from ..model import ContactModel
 from ..thread_tuner import ThreadTuner
 from .arrays import PRIVATE, _vec2
@@ -91,6 +91,9 @@ class Simulation(SceneBuilding, Stepping, StateReading, LoadedStateCheck):
         # the force kernel skips features still apart by their gap at the last build; False
         # evaluates every listed feature (same trajectory, bitwise: a check, not an option)
         self.skip_far_features = True
+        # kernel paths specialised to the scene (kernel_choice() names them); False takes the
+        # general dispatch everywhere (same trajectory, bitwise: a check, not an option)
+        self.specialised_paths = True
         self.time = 0.0
         self.step_count = 0
         self._shapes = []  # unique shapes, by identity
@@ -116,7 +119,7 @@ class Simulation(SceneBuilding, Stepping, StateReading, LoadedStateCheck):
             self._g_energy = np.zeros((len(self._pos), 2))
             self._g_energy[:1, 1] = self._ledger[1]
         old_damping = state.get("_built") and "_pair_gamma" not in state
-        if old_damping:  # before the damping was kept per pair (kernels.contact.pair_damping)
+        if old_damping:  # before the damping was kept per pair (kernels.pair_loop.pair_damping)
             self._pair_gamma = np.zeros(len(self._pair_i))
         # a state from a file: sizes and index ranges checked before a kernel indexes them
         self._check_loaded_state()

@@ -76,6 +76,8 @@ class LoadedStateCheck:
         _within("world vertices of the grains", self._gvoff + packed.counts[self._shape_of], 1,
                 len(self._wv) + 1)
         _within("gvoff", self._gvoff, 0, len(self._wv))
+        # each grain's sweep radius, derived (never read from the file)
+        self._g_rad = packed.radii[self._shape_of]
         walls = len(self._wall_r)
         for name in ("wall_a", "wall_b", "walls", "wall_on"):
             _length(name, getattr(self, _private(name)), walls)

@@ -125,12 +125,19 @@ class StateReading:
         return {"time": self._ev_time[:k].copy(), "grain": self._ev_grain[:k].copy(),
                 "velocity": self._ev_vel[:k].copy()}
 
+    def disks_only_path(self):
+        """True when every grain is a disk and the specialised paths are on: the pair loop
+        takes the disk path without looking up shapes (kernels.contact.pair_forces)."""
+        self.ensure_built()
+        return bool(getattr(self, "specialised_paths", True) and self._packed.max_vertices == 1)
+
     def kernel_choice(self):
         """What the simulation picked for this scene, for reports."""
         self.ensure_built()
         disks = self._packed.max_vertices == 1
         return {
-            "contact_path": "disk–disk fast path" if disks else "vertex–edge spheropolygon",
+            "contact_path": ("disks only (no shape lookups)" if self.disks_only_path() else
+                             "disk–disk fast path" if disks else "vertex–edge spheropolygon"),
             "rotation": bool(self._rotate),
             "tangential_history": self.model.tangential == "cundall-strack",
             "normal_law": self.model.normal,
