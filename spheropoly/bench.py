@@ -43,11 +43,13 @@ def _shape_family(kind):
     raise ValueError(f"unknown benchmark shape {kind!r}; use one of {SHAPES}")
 
 
-def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7, skin=None, threads="auto"):
+def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7, skin=None, threads="auto",
+                 dt="auto"):
     """The benchmark scene (a Simulation, not yet run). Lengths in grain diameters.
 
     ``kind``: "disk", "hexagon", "cow", or any Shape (rescaled to the diameters).
     ``threads``: the Simulation's thread rule ("auto" tunes it; a number fixes it).
+    ``dt``: the time step [time], or "auto" (the shape's own).
     """
     rng = np.random.default_rng(seed)
     family = _shape_family(kind)
@@ -60,7 +62,7 @@ def settle_scene(kind, n=2000, width=38.0, seed=0, sizes=7, skin=None, threads="
     spacing = 2.2 * max(s.bounding_radius for s in shapes)  # loose: no two grains touch
     per_row = int((width - spacing) // spacing)
     top = spacing * (n // per_row + 2)
-    sim = Simulation(model=model, gravity=(0.0, -9.81), dt="auto", skin=skin, threads=threads,
+    sim = Simulation(model=model, gravity=(0.0, -9.81), dt=dt, skin=skin, threads=threads,
                      domain=((-1.0, -1.0), (width + 1.0, top + 2.0)))
     for k in range(n):
         row, col = divmod(k, per_row)

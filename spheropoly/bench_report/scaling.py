@@ -18,11 +18,12 @@ def _family(shape):
     return [shape.scaled(d / shape.equivalent_diameter) for d in np.linspace(0.9, 1.1, 7)]
 
 
-def dense_pile(shape, n, kn=1e5, rows=16, angle=0.0, seed=0):
+def dense_pile(shape, n, kn=1e5, rows=16, angle=0.0, seed=0, dt="auto"):
     """``n`` grains of ``shape`` (sizes 0.9–1.1 d) built dense in a wide box with a floor:
     disks on a triangular lattice of the largest diameter, other shapes (all at ``angle``) on
     the lattice of the largest one's bounding box; ``rows`` deep whatever n, so that every N
-    sees the same pile. Spring–dashpot e = 0.5, Cundall–Strack μ = 0.5; not yet run."""
+    sees the same pile. Spring–dashpot e = 0.5, Cundall–Strack μ = 0.5, time step ``dt``
+    [time] (or the shape's own "auto"); not yet run."""
     import shapely.affinity
 
     rng = np.random.default_rng(seed)
@@ -47,7 +48,8 @@ def dense_pile(shape, n, kn=1e5, rows=16, angle=0.0, seed=0):
     top = float(y.max()) + 3.0
     model = ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=kn,
                          restitution=0.5, mu=0.5)
-    sim = Simulation(model=model, gravity=(0.0, -G), domain=((-1.0, -1.0), (width + 1, top + 2)))
+    sim = Simulation(model=model, gravity=(0.0, -G), dt=dt,
+                     domain=((-1.0, -1.0), (width + 1, top + 2)))
     sim.add_grains([family[k] for k in pick], pos, angles=np.full(n, angle))
     for a_, b_ in (((0, 0), (width, 0)), ((0, 0), (0, top)), ((width, 0), (width, top))):
         sim.add_wall(a_, b_)
