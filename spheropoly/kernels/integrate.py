@@ -140,15 +140,17 @@ def _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out):
     worst = 0.0
     lost = 0.0
     for k in range(g_pstart[g], g_pstart[g + 1]):
-        # without a branch on the side (a grain's list mixes both: a mispredicted branch per
-        # grain); x + (−1)·a is x − a to the bit
         e = g_plist[k]
-        j_side = e < 0
-        p = -e - 1 if j_side else e
-        sign = -1.0 if j_side else 1.0
-        fx += sign * pair_out[p, 0]
-        fy += sign * pair_out[p, 1]
-        tq += pair_out[p, 3 if j_side else 2]
+        if e >= 0:
+            p = e
+            fx += pair_out[p, 0]
+            fy += pair_out[p, 1]
+            tq += pair_out[p, 2]
+        else:
+            p = -e - 1
+            fx -= pair_out[p, 0]
+            fy -= pair_out[p, 1]
+            tq += pair_out[p, 3]
         w = pair_out[p, 6]
         lost += _share(pair_kind, p) * pair_out[p, 4]
         if w > worst:
@@ -436,10 +438,10 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 if rotate:
                     ang[g] = gear[g, 0, 2]
                     omg[g] = gear[g, 1, 2] / dt
-            # one test of the sum: a nan or ±inf in any of the eight makes it non-finite (so
-            # would their sum overflowing, at |values| ~1e308: a run long broken by then)
-            ok = math.isfinite(pos[g, 0] + pos[g, 1] + vel[g, 0] + vel[g, 1] + ang[g] + omg[g]
-                               + ax + ay)
+            ok = (math.isfinite(pos[g, 0]) and math.isfinite(pos[g, 1])
+                  and math.isfinite(vel[g, 0]) and math.isfinite(vel[g, 1])
+                  and math.isfinite(ang[g]) and math.isfinite(omg[g]) and math.isfinite(ax)
+                  and math.isfinite(ay))
             if not ok:
                 g_flag[g] = NONFINITE
                 flagged += 1
