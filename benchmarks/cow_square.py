@@ -1,4 +1,4 @@
-"""Cow against rounded square, step cost at equal N and Δt, on the report's lattice pile.
+"""Cow against rounded square, step cost at equal N and Δt, on a lattice and a dropped pile.
 
     python benchmarks/cow_square.py [--pile lattice|dropped] [--grains 1000] [--rounds 20]
                                     [--own-dt] [--out FILE.json]
@@ -8,9 +8,10 @@ by 0.1 (spheropoly.bench_report.scaling.cow_and_square): ``lattice``, the pile o
 speed-against-error report's scaling section (a dense pile on the lattice of the shapes'
 bounding boxes, k_n = 1e5, relaxed to KE < 1e-3 m g d per grain or 2 time units), and
 ``dropped``, the benchmark scene of ``spheropoly bench`` (grains dropped from a loose lattice
-into a box 38 d wide, k_n = 1e6) settled to t = 6. Both piles are built and relaxed first; then the two are timed in alternating blocks of
-``--steps`` steps (the order swapped every round), so that the host's drift — up to 2× here
-over minutes — falls on both members of every round. Each round gives a ratio of ns per
+into a box 38 d wide, k_n = 1e6) settled to t = 6. The cow's pile and the square's are
+built and relaxed first; then the two are timed in alternating blocks of ``--steps`` steps
+(the order swapped every round), so that the host's drift between sittings and within one
+falls on both members of every round. Each round gives a ratio of ns per
 particle-step; printed: each shape's median and the median and range of the ratios (the
 kernel issue's target: ≤ 2). Both run at the cow's Δt (its auto step, the smaller), unless
 ``--own-dt`` gives each its own. ``benchmarks/step_split.py`` takes the step of the dropped
@@ -25,23 +26,17 @@ import numpy as np
 
 from spheropoly.bench import settle_scene
 from spheropoly.bench_report.common import _mark, _rate
-from spheropoly.bench_report.scaling import _kinetic_ratio, cow_and_square, dense_pile
+from spheropoly.bench_report.scaling import cow_and_square, relaxed_pile
 
 
-def relaxed(pile, shape, n, angle, dt, relax_time=2.0):
-    """The relaxed lattice pile of ``shape`` (as the report's time_pile relaxes it), or the
-    dropped pile settled to t = 6."""
+def relaxed(pile, shape, n, angle, dt):
+    """The lattice pile of ``shape`` relaxed as the report relaxes it (up to 2 time units), or
+    the dropped pile settled to t = 6."""
     if pile == "dropped":
         sim = settle_scene(shape, n=n, dt=dt)
         sim.run(until=6.0)
         return sim
-    sim = dense_pile(shape, n, angle=angle, dt=dt)
-    sim.ensure_built()
-    while sim.time < relax_time:
-        sim.run(until=sim.time + 0.1)
-        if _kinetic_ratio(sim) < 1e-3:
-            break
-    return sim
+    return relaxed_pile(shape, n, 2.0, angle=angle, dt=dt)
 
 
 def main(argv=None):

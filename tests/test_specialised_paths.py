@@ -2,10 +2,11 @@
 
 A simulation picks its kernel paths from what the scene holds (``kernel_choice()`` names
 them): every grain a disk → the pair loop's disk path without shape lookups; nothing that can
-spin (frictionless disks) → no rotation update. Each is run here against the general path
-(``specialised_paths = False``; rotation forced on) on the same scene for 10⁴ steps or more
-of a pile with walls, contacts and friction: positions, angles, velocities and the energy ledger
-must agree to 1e-12 — in practice bitwise, since the arithmetic is the same.
+spin (frictionless disks) → no rotation update; a mixed scene takes neither. Each specialised
+path is run here against the general path (``specialised_paths = False``; rotation forced on)
+on the same scene for 10⁴ steps or more of a pile with walls, contacts and friction:
+positions, angles, velocities and the energy ledger must agree to 1e-12 — in practice
+bitwise, since the arithmetic is the same.
 """
 
 import numpy as np
@@ -44,16 +45,15 @@ def test_the_disks_only_path_gives_the_general_trajectory(threads):
     _assert_same(*runs)
 
 
-def test_a_mixed_scene_keeps_the_general_path_and_its_trajectory():
-    runs = []
+def test_a_mixed_scene_never_takes_the_disks_only_path():
+    # a polygon sent to the disk routine would be a disk of its sweep radius: the choice is
+    # what guards mixed scenes (their disk pairs keep the general dispatch's disk routine,
+    # whose numbers the first test holds the disks-only path to)
     for specialised in (True, False):
         sim = mixed_pile()
         sim.specialised_paths = specialised
         assert not sim.disks_only_path()
         assert sim.kernel_choice()["contact_path"] == "vertex–edge spheropolygon"
-        sim.run(steps=STEPS)
-        runs.append(_state(sim))
-    _assert_same(*runs)
 
 
 def test_frictionless_disks_skip_the_rotation_update_and_lose_nothing():

@@ -62,16 +62,22 @@ def _kinetic_ratio(sim):
     return (e["kinetic"] + e["rotational"]) / (sim.n_grains * float(sim.masses.mean()) * G)
 
 
-def time_pile(shape, n, sizes, kn=1e5, angle=0.0):
-    """Relax a dense pile (until KE/(m g d) < 1e-3 per grain or ``sizes.relax_time``), then
-    time ``sizes.repeats`` blocks of ``sizes.timed_steps`` steps: ns per particle-step
-    (median, min, max), contacts per grain, KE ratio, relaxation time [time]."""
-    sim = dense_pile(shape, n, kn=kn, angle=angle)
+def relaxed_pile(shape, n, relax_time, kn=1e5, angle=0.0, dt="auto"):
+    """:func:`dense_pile` relaxed until KE/(m g d) < 1e-3 per grain or ``relax_time`` [time]."""
+    sim = dense_pile(shape, n, kn=kn, angle=angle, dt=dt)
     sim.ensure_built()
-    while sim.time < sizes.relax_time:
+    while sim.time < relax_time:
         sim.run(until=sim.time + 0.1)
         if _kinetic_ratio(sim) < 1e-3:
             break
+    return sim
+
+
+def time_pile(shape, n, sizes, kn=1e5, angle=0.0):
+    """Relax a dense pile (:func:`relaxed_pile`, up to ``sizes.relax_time``), then time
+    ``sizes.repeats`` blocks of ``sizes.timed_steps`` steps: ns per particle-step (median,
+    min, max), contacts per grain, KE ratio, relaxation time [time]."""
+    sim = relaxed_pile(shape, n, sizes.relax_time, kn=kn, angle=angle)
     settle = sim.time
     blocks = []
     for _ in range(sizes.repeats):

@@ -273,8 +273,9 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
     to skip nothing; for kernels.pair_loop.all_pair_forces, the thread count; and 1 if every
     grain is a disk, else 0). ``g_rad``: each grain's sweep radius [length]. With every grain
     a disk the grain–grain pairs go to the disk path without looking up the two shapes (four
-    dependent loads per pair: the settled step of 2000 disks 3.5 % faster on one thread,
-    benchmarks/compare.py); the numbers are the same.
+    dependent loads per pair; the settled disk step's gain on one thread is in
+    benchmarks/sittings/2026-12-22-amd/compare_disks_only_1thread.txt); the numbers are the
+    same.
     ``f_gap``: each feature's gap at the last list build [length]; ``g_disp``: the largest
     displacement of any point of each grain since that build [length]. The distance from a
     vertex to a segment changes by at most the two bodies' displacements, so a feature whose
