@@ -64,7 +64,8 @@ def main(argv=None):
             ns[name].append(1e9 * _rate(sims[name], mark))
     ratios = np.array(ns["cow"]) / np.array(ns["square"])
     result = {
-        "pile": args.pile, "grains": args.grains, "rounds": args.rounds, "steps_per_block": args.steps,
+        "pile": args.pile, "grains": args.grains, "rounds": args.rounds,
+        "steps_per_block": args.steps,
         "dt": {name: sim.dt for name, sim in sims.items()},
         "threads": {name: sim.tuner.current for name, sim in sims.items()},
         "contacts_per_grain": {name: 2.0 * sim.contact_count() / args.grains
