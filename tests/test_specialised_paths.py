@@ -77,3 +77,59 @@ def test_frictionless_disks_skip_the_rotation_update_and_lose_nothing():
         contacts = sim.contact_count()
     assert contacts > 50
     _assert_same(*runs)
+
+
+def _mixed_box(threads, count=96, seed=7):
+    """Disks, pills, hexagons and cows dropped in rows into a walled box 20 d wide (the
+    model of bench.mixed_pile); a Simulation on ``threads``, not yet run."""
+    from spheropoly.shapes import load
+
+    kinds = [sp.shapes.disk(0.5), load("pill"), load("hexagon"), load("cow")]
+    model = sp.ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=3e5,
+                            restitution=0.3, mu=0.5)
+    sim = sp.Simulation(model=model, gravity=(0.0, -9.81), threads=threads)
+    rng = np.random.default_rng(seed)
+    for w in (((0, 0), (20, 0)), ((0, 0), (0, 30)), ((20, 0), (20, 30))):
+        sim.add_wall(*w)
+    for k in range(count):
+        sim.add_grain(kinds[k % 4], (1.0 + 1.7 * (k % 11), 1.0 + 1.7 * (k // 11)),
+                      angle=rng.uniform(0, 2 * np.pi))
+    return sim
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_serial_twins_give_the_parallel_kernels_trajectory(threads):
+    """One-thread calls run the serial twins of the parallel kernels (kernels/serial.py):
+    against the parallel kernels on one and on two threads, on a mixed pile with walls and
+    friction."""
+    runs = []
+    for serial in (True, False):
+        sim = _mixed_box(1 if serial else threads)  # the twins, or the parallel kernels
+        sim.serial_twins = serial  # on `threads` threads
+        assert sim.serial_kernels() is serial
+        sim.run(until=2.5)  # the drop, the impacts and a pile
+        assert sim.step_count >= STEPS
+        runs.append(_state(sim))
+        contacts = sim.contact_count()
+    assert contacts > 60  # a pile that touches, itself and the walls
+    assert runs[0][4][2] > 0  # and lost energy in its contacts
+    _assert_same(*runs)
+
+
+def test_one_thread_calls_and_small_tuned_scenes_take_the_serial_twins():
+    import numba
+
+    from spheropoly.simulation.reading import SERIAL_BELOW
+
+    cores = numba.config.NUMBA_NUM_THREADS
+    one = settle_scene("disk", n=SERIAL_BELOW + 200, threads=1)
+    assert one.serial_kernels() and one.kernel_choice()["kernels"] == "serial (one thread)"
+    small = settle_scene("disk", n=100, threads="auto")
+    assert small.serial_kernels() and small.kernel_choice()["threads"] == "1 (serial kernels)"
+    big = settle_scene("disk", n=SERIAL_BELOW, threads="auto")
+    assert big.serial_kernels() is (cores == 1)  # a tuned count over [1, 2]: parallel
+    two = settle_scene("disk", n=100, threads=2)
+    assert two.serial_kernels() is (cores == 1)  # two threads asked for: parallel
+    small.serial_twins = False
+    assert not small.serial_kernels()
+    assert small.kernel_choice()["kernels"] == "parallel (numba threads)"

@@ -94,6 +94,9 @@ class Simulation(SceneBuilding, Stepping, StateReading, LoadedStateCheck):
         # kernel paths specialised to the scene (kernel_choice() names them); False takes the
         # general dispatch everywhere (same trajectory, bitwise: a check, not an option)
         self.specialised_paths = True
+        # one-thread calls on the serial twins of the parallel kernels (kernels/serial.py;
+        # the same numbers, bitwise); False keeps the parallel kernels: a check
+        self.serial_twins = True
         self.time = 0.0
         self.step_count = 0
         self._shapes = []  # unique shapes, by identity

@@ -9,6 +9,12 @@ from ..kernels.contact import KIND_WALL
 from ..kernels.integrate import elastic_shares
 from .building import SKIN_HORIZON_STEPS
 
+#: Grains below which a simulation whose thread count is tuned runs the serial kernels
+#: (kernels.serial) instead: on a quiet machine two threads beat one only from about this
+#: size up (benchmarks/serial_threshold.py measures it), and a small scene then compiles only
+#: the serial kernels.
+SERIAL_BELOW = 1000
+
 
 def _view(a):
     """A read-only view of a kernel array (the array itself stays writeable)."""
@@ -131,6 +137,19 @@ class StateReading:
         self.ensure_built()
         return bool(getattr(self, "specialised_paths", True) and self._packed.max_vertices == 1)
 
+    def serial_kernels(self):
+        """True when this simulation's kernel calls run on one thread — its thread count
+        fixed at 1 (a sweep's worker, ``threads=1``, one usable core), or tuned but the scene
+        smaller than SERIAL_BELOW grains — and ``serial_twins`` is on: the steps then take the
+        serial twins of the parallel kernels (kernels.serial; the same numbers), and only
+        those are compiled."""
+        self.ensure_built()
+        if not getattr(self, "serial_twins", True):
+            return False
+        if self.tuner.fixed:
+            return self.tuner.candidates[0] == 1
+        return len(self._pos) < SERIAL_BELOW
+
     def kernel_choice(self):
         """What the simulation picked for this scene, for reports."""
         self.ensure_built()
@@ -152,7 +171,10 @@ class StateReading:
             "skin_rule": "fixed" if self._skin_rule[2] == 0.0 else (
                 f"per grain: {SKIN_HORIZON_STEPS} steps of travel, "
                 f"{self._skin_rule[0]:.3g}–{self._skin_rule[1]:.3g}"),
-            "threads": self.tuner.describe(),
+            "kernels": ("serial (one thread)" if self.serial_kernels() else
+                        "parallel (numba threads)"),
+            "threads": ("1 (serial kernels)" if self.serial_kernels() and not self.tuner.fixed
+                        else self.tuner.describe()),
             # what bounds the thread count: affinity, CPU quota, SLURM, NUMBA_NUM_THREADS
             "cores": dict(self.tuner.cores_seen),
         }

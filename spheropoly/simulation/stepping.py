@@ -10,6 +10,7 @@ import numpy as np
 from ..errors import ConfigError, SimulationError
 from ..kernels import first_call_lock
 from ..kernels import integrate as K
+from ..kernels import serial as KS
 from ..kernels.contact import CORE_CROSSING
 
 
@@ -25,7 +26,8 @@ class Stepping:
         # every kernel call — steps, and the force recomputations of refresh() after grains
         # are placed or walls switched — runs on the tuner's thread count: on a busy machine
         # one recomputation on two threads costs ~17 ms, more than a thousand steps
-        before = self.tuner.use()
+        # (serial kernels run one thread whatever numba's count: the tuner has nothing to pick)
+        before = numba.get_num_threads() if self.serial_kernels() else self.tuner.use()
         try:
             if _CALLED:
                 return self._kernel(steps, compute_only, resume)
@@ -44,7 +46,8 @@ class Stepping:
         m, w = self.model, self.wall_model
         exit_y = self._exit if self._exit is not None else -np.inf
         coef = K.GEAR_COEF_DAMPED if m.velocity_dependent else K.GEAR_COEF
-        return K.advance(
+        serial = self.serial_kernels()
+        return (KS.advance if serial else K.advance)(
             steps, INTEGRATORS[self.integrator], self.dt, self.gravity, self._rotate,
             1 if compute_only else (2 if resume else 0), self.time, self._pos, self._ang, self._g_rot,
             self._vel, self._omg, self._acc,
@@ -54,7 +57,8 @@ class Stepping:
             self._edge_inv_len2, self._wall_a,
             self._wall_b, self._wall_r, self._wall_rows, self._wall_on, m.params(), w.params(), m.normal_id,
             m.tangential_id,
-            self.max_overlap_fraction, self.skip_far_features, numba.get_num_threads(),
+            self.max_overlap_fraction, self.skip_far_features,
+            1 if serial else numba.get_num_threads(),
             self.disks_only_path(),
             self._gear, coef, self._domain,
             self._skin_rule, self._g_skin, self._cell_head,
@@ -113,7 +117,8 @@ class Stepping:
             done, code = self._call(left, resume=resume)
             seconds = _time.perf_counter() - t_start
             active = int(self._active.sum())
-            self.tuner.record(seconds, int(done) * active)
+            if not self.serial_kernels():
+                self.tuner.record(seconds, int(done) * active)
             resume = False
             self.timings["kernel_seconds"] += seconds
             self.timings["steps"] += int(done)

@@ -1,0 +1,47 @@
+"""Serial twins of the three parallel kernels, for scenes that run on one thread.
+
+``advance``, ``rebuild`` and ``all_pair_forces`` are numba ``parallel=True`` functions: on one
+thread their loops still go through numba's parallel machinery (a scheduler call and a
+barrier per loop), and compiling that machinery is most of a cold first call
+(docs/architecture.md, "How the kernels are compiled"). The twins here are the same Python
+functions compiled without ``parallel`` — ``prange`` is then ``range`` — and the twin of
+``advance`` calls the twins of the other two. Same code, same order of every sum: the
+trajectories are bitwise those of the parallel kernels on any thread count
+(tests/test_specialised_paths.py). The simulation picks them when its calls run on one
+thread (spheropoly.simulation.reading.Reading.serial_kernels), so a small scene or a sweep's
+one-thread worker compiles only these.
+
+Each twin is a copy of the function object with its own name (so numba's cache keeps its
+entries apart from the parallel kernel's) and its own globals, in which the callees are
+swapped for their twins; the kernel-source stamp of kernels/__init__.py covers them like the
+others.
+"""
+
+import types
+
+import numba as nb
+
+from . import broadphase, integrate, pair_loop
+
+__all__ = ["advance", "rebuild", "all_pair_forces"]
+
+
+def _twin(kernel, name, **callees):
+    """``kernel``'s Python function compiled without ``parallel``, named ``name``, with the
+    globals in ``callees`` swapped (a callee's twin for the callee)."""
+    py = kernel.py_func
+    scope = dict(py.__globals__)
+    scope.update(callees)
+    func = types.FunctionType(py.__code__.replace(co_name=name, co_qualname=name), scope, name,
+                              py.__defaults__, py.__closure__)
+    func.__qualname__ = name
+    func.__module__ = py.__module__
+    func.__doc__ = py.__doc__
+    options = {k: v for k, v in kernel.targetoptions.items() if k not in ("parallel", "nopython")}
+    return nb.njit(cache=True, **options)(func)
+
+
+rebuild = _twin(broadphase.rebuild, "rebuild_serial")
+all_pair_forces = _twin(pair_loop.all_pair_forces, "all_pair_forces_serial")
+advance = _twin(integrate.advance, "advance_serial", rebuild=rebuild,
+                all_pair_forces=all_pair_forces)
