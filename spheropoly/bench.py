@@ -119,7 +119,7 @@ def run_benchmark(kind, n=2000, duration=3.0, threads=None, warmup_steps=20, ski
         "shape": kind,
         "grains": n,
         "vertices_per_grain": float(np.mean([s.n_vertices for s in sim.shapes])),
-        "threads": sim.tuner.current,
+        "threads": sim.threads_in_use(),
         "dt": sim.dt,
         "steps": steps,
         "simulated_time": steps * sim.dt,

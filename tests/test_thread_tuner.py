@@ -128,6 +128,7 @@ def test_the_trajectory_does_not_depend_on_the_thread_count():
     for threads in (1, 2, "auto"):
         sim = _hexagon_gas(threads)
         if threads == "auto":  # switch on every call: the worst case for bitwise equality
+            sim.serial_twins = False  # a small scene: tuned, not the serial twins
             sim.tuner.monitor = FakeMonitor(2)  # whatever else runs on the machine
             sim.tuner.probe_calls, sim.tuner.reprobe_every = 1, 1
             sim.tuner.reprobe_first = sim.tuner.reprobe_max = 1

@@ -35,7 +35,13 @@ EMBEDDED = (("benchmarks/silo_levers.json", "python benchmarks/silo_levers.py",
             ("benchmarks/busy_core.json", "python benchmarks/busy_core.py",
              "With one of the two cores busy"),
             ("benchmarks/roofline.json", "python benchmarks/roofline.py",
-             "Roofline of the disk step"))
+             "Roofline of the disk step"),
+            ("benchmarks/clog_settings.json", "python benchmarks/clog_settings.py",
+             "The levers against the main job's settings"))
+
+#: What the clogging recommendation reads: ⟨s⟩ and Q under the levers against the main job's
+#: settings, hundreds of clogs per shape (benchmarks/clog_settings.py).
+CLOG_SETTINGS = "benchmarks/clog_settings.json"
 
 
 def read_peers(root=None, relpath="benchmarks/peers/results.json",
@@ -155,10 +161,38 @@ def _recommend_gas(res, bound=1e-3):
             "rate": 1e9 / pick["ns_per_particle_step"], "grains": it["gas"]["grains"]}
 
 
-def derive_recommendations(results):
-    """Section 7 from the measured sections (``results``: {section: {"results": …}})."""
+def recommend_clogging(root=None, relpath=CLOG_SETTINGS):
+    """The settings for clogging campaigns in the main job's silo, from
+    benchmarks/clog_settings.json: the levers (Δt factor, sleep_after) where every shape
+    measured has ⟨s⟩ and Q unchanged by them (the 95 % interval of levers / main inside the
+    file's margins), else the main job's own. None when the file is missing or unreadable."""
+    root = Path(root) if root is not None else Path(__file__).resolve().parents[2]
+    try:
+        data = json.loads((root / relpath).read_text())
+        verdicts, settings = data["verdicts"], data["settings"]
+    except (OSError, ValueError, KeyError):
+        return None
+    shapes = {}
+    for shape, v in verdicts.items():
+        shapes[shape] = {"unchanged": bool(v["unchanged"]),
+                         "s_ratio": v["mean_avalanche"]["ratio"],
+                         "s_low": v["mean_avalanche"]["low"],
+                         "s_high": v["mean_avalanche"]["high"],
+                         "q_ratio": v["flow_rate"]["ratio"], "q_low": v["flow_rate"]["low"],
+                         "q_high": v["flow_rate"]["high"], "speedup": v["speedup_steps"],
+                         "clogs": min(r["clogs"] for r in data["rows"] if r["shape"] == shape)}
+    if not shapes:
+        return None
+    use = "levers" if all(s["unchanged"] for s in shapes.values()) else "main"
+    return {"use": use, **settings[use], "shapes": shapes, "margin": data["margin"],
+            "outlet": data["outlet"], "path": relpath}
+
+
+def derive_recommendations(results, root=None):
+    """Section 7 from the measured sections (``results``: {section: {"results": …}}) and
+    the clogging check (:func:`recommend_clogging`, a file under ``root``)."""
     return {"disks": _recommend_disks(results), "cows": _recommend_cows(results),
-            "gas": _recommend_gas(results)}
+            "gas": _recommend_gas(results), "clogging": recommend_clogging(root)}
 
 
 def machine_info(command):
@@ -226,6 +260,22 @@ def _md_recommendations(rec):
                      + (f" ({c['rate'] / c['reference_rate']:.2g}× the "
                         f"{c['reference_vertices']}-vertex cow)" if not c.get("is_reference")
                         and _finite(c.get("reference_rate")) else "")])
+    k = rec.get("clogging")
+    if k:
+        chosen = ("the levers" if k["use"] == "levers" else
+                  "the main job's own (the levers were not shown to leave the answer unchanged)")
+        rows.append(["clogging campaigns (the main job's silo)",
+                     f"Δt = {k['dt_factor']:g} × auto, sleep_after = {k['sleep_after']:g}: "
+                     f"{chosen}",
+                     "; ".join(f"{shape}: ⟨s⟩ × {v['s_ratio']:.3f} [{v['s_low']:.3f}, "
+                               f"{v['s_high']:.3f}], Q × {v['q_ratio']:.3f} [{v['q_low']:.3f}, "
+                               f"{v['q_high']:.3f}] ({v['clogs']} clogs each)"
+                               for shape, v in k["shapes"].items())
+                     + f" — levers / main at outlet {k['outlet']:g} d, 95 % intervals; "
+                     f"unchanged inside 1 ± {k['margin']['mean_avalanche']:g} (⟨s⟩) and "
+                     f"1 ± {k['margin']['flow_rate']:g} (Q) (`{k['path']}`)",
+                     "; ".join(f"{shape}: {v['speedup']:.2f}× less work per clog with the "
+                               "levers" for shape, v in k["shapes"].items())])
     g = rec.get("gas")
     if g and g.get("integrator"):
         rows.append(["energy-conserving gases", f"{g['integrator']}, Δt = {g['f']:g} × auto",

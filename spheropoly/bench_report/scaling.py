@@ -87,7 +87,7 @@ def time_pile(shape, n, sizes, kn=1e5, angle=0.0):
     return {"ns_per_particle_step": float(np.median(blocks)), "ns_min": min(blocks),
             "ns_max": max(blocks), "contacts_per_grain": 2.0 * sim.contact_count() / n,
             "kinetic_ratio": _kinetic_ratio(sim), "relax_time": settle, "dt": sim.dt,
-            "grains": n, "vertices": shape.n_vertices, "threads": sim.tuner.current}
+            "grains": n, "vertices": shape.n_vertices, "threads": sim.threads_in_use()}
 
 
 def cow_and_square():

@@ -88,7 +88,7 @@ def run_flow(silo, duration, overlaps=False, check_every=0.05, no_exit_time=2.0)
            "kernel_seconds": sim.timings["kernel_seconds"] - mark[0],
            "particle_steps": sim.timings["particle_steps"] - mark[1],
            "ns_per_particle_step": 1e9 * _rate(sim, mark), "fill_seconds": fill_seconds,
-           "wall_seconds": time.perf_counter() - wall, "threads": sim.tuner.current,
+           "wall_seconds": time.perf_counter() - wall, "threads": sim.threads_in_use(),
            "kn": sim.model.kn}
     if overlaps:
         out.update(max_overlap=worst, mean_overlap=total / samples if samples else None)

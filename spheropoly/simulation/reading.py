@@ -150,6 +150,11 @@ class StateReading:
             return self.tuner.candidates[0] == 1
         return len(self._pos) < SERIAL_BELOW
 
+    def threads_in_use(self):
+        """The numba thread count of the latest kernel calls: 1 on the serial kernels, else the
+        tuner's current count."""
+        return 1 if self.serial_kernels() else self.tuner.current
+
     def kernel_choice(self):
         """What the simulation picked for this scene, for reports."""
         self.ensure_built()

@@ -26,8 +26,12 @@ class Stepping:
         # every kernel call — steps, and the force recomputations of refresh() after grains
         # are placed or walls switched — runs on the tuner's thread count: on a busy machine
         # one recomputation on two threads costs ~17 ms, more than a thousand steps
-        # (serial kernels run one thread whatever numba's count: the tuner has nothing to pick)
-        before = numba.get_num_threads() if self.serial_kernels() else self.tuner.use()
+        # (the serial kernels run on one thread: the tuner has nothing to pick)
+        if self.serial_kernels():
+            before = numba.get_num_threads()
+            numba.set_num_threads(1)
+        else:
+            before = self.tuner.use()
         try:
             if _CALLED:
                 return self._kernel(steps, compute_only, resume)

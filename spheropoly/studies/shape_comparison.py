@@ -37,8 +37,15 @@ from .scene_run import build_silo, check_shapes_exist
 from .campaign import ClogRules
 from .sweep import JAMMING_N, expand, run_name, run_points
 
-__all__ = ["DEFAULT_SCENE", "DEFAULT_OUTLETS", "DEFAULT_CLOGS", "run_comparison"]
+__all__ = ["DEFAULT_SCENE", "DEFAULT_OUTLETS", "DEFAULT_CLOGS", "LEVERS", "main_rules",
+           "run_comparison"]
 
+#: The speed levers the main job runs with: the time step as a multiple of the automatic one
+#: and ``sleep_after`` [time] (spheropoly.studies.campaign). They are the settings the
+#: speed-against-error report recommends for clogging (docs/benchmarks.md, section 7) from the
+#: check in benchmarks/clog_settings.json — the levers where it shows ⟨s⟩ and Q of both shapes
+#: unchanged, the plain settings otherwise; tests/test_levers.py holds the two together.
+LEVERS = {"dt_factor": 1.0, "sleep_after": 0.0}
 #: The silo of the main job: 12 d wide, 200 grains of d = 1 ± 10 %; k_n = 5e5 keeps the cow's
 #: deepest overlap in the loaded silo within its sweep radius (docs/tutorial-jamming.md).
 DEFAULT_SCENE = {
@@ -46,7 +53,7 @@ DEFAULT_SCENE = {
     "grains": {"count": 200, "diameter": 1.0, "dispersion": 0.1},
     "model": {"normal": "spring-dashpot", "tangential": "cundall-strack", "kn": 5e5,
               "restitution": 0.3, "mu": 0.5},
-    "run": {"seed": 1},
+    "run": {"seed": 1, "dt_factor": LEVERS["dt_factor"]},
 }
 #: Outlets [grain diameters] at which both disks and cows clog within seconds of wall time.
 DEFAULT_OUTLETS = (2.5, 3.0, 3.5)
@@ -55,6 +62,14 @@ DEFAULT_CLOGS = 10
 MARKER = "comparison.json"
 #: Discharge time at the start of each campaign recorded for the movies [time].
 MOVIE_TIME = 10.0
+
+
+def main_rules(clogs, max_time=150.0):
+    """The main job's clog rules: ``clogs`` permanent clogs per campaign within ``max_time``
+    of discharge [time], local restarts, the movie's first MOVIE_TIME recorded, and the
+    sleep_after of :data:`LEVERS`."""
+    return ClogRules(clogs=clogs, max_time=max_time, movie_time=MOVIE_TIME,
+                     sleep_after=LEVERS["sleep_after"]).check(source="spheropoly silo")
 
 
 def comparison_points(shapes, outlets, scene):
@@ -110,8 +125,7 @@ def run_comparison(out, *, shapes=("disk", "cow"), outlets=DEFAULT_OUTLETS, clog
     scene = copy.deepcopy(DEFAULT_SCENE if scene is None else scene)
     resolve_scene({**scene, "silo": {**scene["silo"], "outlet": min(outlets, default=1.0)}},
                   source="spheropoly silo")
-    rules = ClogRules(clogs=clogs, max_time=max_time,
-                      movie_time=MOVIE_TIME).check(source="spheropoly silo")
+    rules = main_rules(clogs, max_time)
     settings = {"scene": scene, "shapes": list(shapes), "outlets": [float(d) for d in outlets],
                 "clogs": clogs, "max_time": max_time}
     points, keys = comparison_points(settings["shapes"], settings["outlets"], scene)

@@ -352,6 +352,15 @@ def _submit(todo, rules, out, workers, scheduler, progress, threads=1):
             cluster.close()
 
 
+def _settings_ran(summary):
+    """The settings a campaign ran with, as resolved (its result.json): k_n [force/length],
+    Δt [time], Δt's factor on the automatic step, sleep_after [time]."""
+    run = summary.get("scene", {}).get("run", {})
+    return {"kn": summary.get("kn"), "dt": summary.get("dt"),
+            "dt_factor": run.get("dt_factor", 1.0) if run.get("dt", "auto") == "auto" else "",
+            "sleep_after": summary.get("rules", {}).get("sleep_after", 0.0)}
+
+
 def _run_rows(runs, out, flow=False):
     rows = []
     for label, scene, name in runs:
@@ -374,7 +383,7 @@ def _run_rows(runs, out, flow=False):
                        mean_avalanche_error=s["mean_avalanche_error"],
                        flow_rate=q, flow_rate_error=q_err, temporary_clogs=s["temporary_clogs"],
                        wall_seconds=s["timings"]["wall_seconds"], error="", sizes=sizes,
-                       durations=durations)
+                       durations=durations, **_settings_ran(s))
         else:
             err = folder / "error.txt"
             row.update(status="failed" if err.is_file() else "missing",
