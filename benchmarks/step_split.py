@@ -16,7 +16,9 @@ figure), and the median of ``--repeats`` timings is reported.
 
 Scenes (``spheropoly.bench.settle_scene``, the benchmark scene): disks on their loose lattice
 before the fall ("falling": no contacts), the same disks settled, and settled piles of rounded
-squares and cows of equal area (the cow / square ratio of the kernel issue).
+squares and cows of equal area (the cow / square ratio of the kernel issue), and the main
+job's silo (200 disks, its own size) two time units after it opened. One thread runs the
+serial twins of the parallel kernels (kernels/serial.py), as every one-thread simulation does.
 
 Writes ``OUT.json`` and ``OUT.md``.
 """
@@ -116,7 +118,30 @@ def split(sim, threads, steps, repeats):
             "per_grain_ns": rest / n * 1e9}
 
 
-SCENES = ("falling disks", "settled disk", "settled rounded square", "settled cow")
+SCENES = ("falling disks", "settled disk", "settled rounded square", "settled cow",
+          "discharging silo")
+
+
+def discharging_silo():
+    """The main job's silo (spheropoly silo: 200 disks, 12 d wide, outlet 3 d, its model and
+    time step) filled, opened and discharging for 2 time units: the state a clogging
+    campaign spends its time in (grains falling, flowing and at rest, walls, the outlet)."""
+    import copy
+
+    from spheropoly.io.scene_file import resolve_scene
+    from spheropoly.studies.scene_run import build_silo
+    from spheropoly.studies.shape_comparison import DEFAULT_SCENE
+
+    scene = copy.deepcopy(DEFAULT_SCENE)
+    scene["silo"]["outlet"] = 3.0
+    scene["grains"]["shape"] = "disk"
+    silo = build_silo(resolve_scene(scene, source="step_split"))
+    silo.fill(progress=False)
+    silo.open()
+    for _ in range(40):  # 2 time units, the fallen grains put back on top as in a campaign
+        silo.sim.run(until=silo.sim.time + 0.05)
+        silo.recycle()
+    return silo.sim
 
 
 def scenes(grains, only=SCENES):
@@ -126,6 +151,9 @@ def scenes(grains, only=SCENES):
     kinds = {"falling disks": "disk", "settled disk": "disk",
              "settled rounded square": square, "settled cow": "cow"}
     for name in only:
+        if name == "discharging silo":
+            yield name, discharging_silo()  # its own size: the main job's
+            continue
         sim = settle_scene(kinds[name], n=grains, threads=1)
         if name.startswith("settled"):
             sim.run(until=6.0)

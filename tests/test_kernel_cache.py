@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 import spheropoly.kernels as kernels
-from spheropoly.kernels import broadphase, contact, integrate, laws
+from spheropoly.kernels import broadphase, contact, integrate, laws, serial
 from kernel_state import kernel
 
 PACKAGE_KERNELS = Path(kernels.__file__).parent
@@ -23,7 +23,8 @@ def _locator(dispatcher):
 
 
 @pytest.mark.parametrize("dispatcher", [integrate.advance, broadphase.rebuild,
-                                        contact.pair_forces, laws.tangential_force])
+                                        contact.pair_forces, laws.tangential_force,
+                                        serial.advance, serial.rebuild])
 def test_every_kernel_is_stamped_with_all_kernel_sources(dispatcher):
     locator = _locator(dispatcher)
     assert type(locator).__name__.startswith("KernelSources")

@@ -111,3 +111,61 @@ def test_a_scene_can_cap_the_vertices_of_its_shapes():
     assert max(counts) < load("cow", radius=0.05).n_vertices
     plain = resolve_scene(SILO)  # not given: not in the resolved scene (sweep hashes unchanged)
     assert "max_vertices" not in plain["grains"]["shape"][0]
+
+
+def _clog_check(tmp_path, unchanged):
+    """A benchmarks/clog_settings.json of two shapes with the given verdicts."""
+    import json
+
+    verdicts = {shape: {"unchanged": ok, "speedup_steps": 2.1,
+                        "mean_avalanche": {"ratio": 1.02, "low": 0.9, "high": 1.14},
+                        "flow_rate": {"ratio": 0.99, "low": 0.97, "high": 1.01}}
+                for shape, ok in unchanged.items()}
+    rows = [{"shape": shape, "setting": name, "clogs": 400}
+            for shape in unchanged for name in ("main", "levers")]
+    path = tmp_path / "benchmarks" / "clog_settings.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({
+        "outlet": 3.0, "margin": {"mean_avalanche": 0.15, "flow_rate": 0.05},
+        "settings": {"main": {"dt_factor": 1.0, "sleep_after": 0.0},
+                     "levers": {"dt_factor": 2.0, "sleep_after": 0.3}},
+        "rows": rows, "verdicts": verdicts}))
+
+
+def test_the_clogging_recommendation_takes_the_levers_only_where_every_shape_allows(tmp_path):
+    from spheropoly.bench_report.derived import _md_recommendations, recommend_clogging
+
+    assert recommend_clogging(tmp_path) is None  # no check measured: nothing recommended
+    _clog_check(tmp_path, {"disk": True, "cow": True})
+    rec = recommend_clogging(tmp_path)
+    assert (rec["use"], rec["dt_factor"], rec["sleep_after"]) == ("levers", 2.0, 0.3)
+    assert "clogging campaigns" in _md_recommendations({"clogging": rec})
+    _clog_check(tmp_path, {"disk": True, "cow": False})  # one shape not shown unchanged
+    rec = recommend_clogging(tmp_path)
+    assert (rec["use"], rec["dt_factor"], rec["sleep_after"]) == ("main", 1.0, 0.0)
+    _clog_check(tmp_path, {"disk": True})  # the main job's cows not measured at all
+    rec = recommend_clogging(tmp_path)
+    assert (rec["use"], rec["missing"]) == ("main", ["cow"])
+    assert "not measured: cow" in _md_recommendations({"clogging": rec})
+    (tmp_path / "benchmarks" / "clog_settings.json").write_text("{not json")
+    assert recommend_clogging(tmp_path) is None
+
+
+def test_the_main_job_and_its_example_sweep_run_what_the_report_recommends():
+    """The settings of `spheropoly silo` and of examples/jamming_sweep.toml (the same silo)
+    are those the checked-in clogging check recommends (benchmarks/clog_settings.json)."""
+    import tomllib
+    from pathlib import Path
+
+    from spheropoly.bench_report.derived import recommend_clogging
+    from spheropoly.studies.shape_comparison import DEFAULT_SCENE, main_rules
+
+    rec = recommend_clogging()
+    assert rec is not None, "benchmarks/clog_settings.json is missing or unreadable"
+    assert DEFAULT_SCENE["run"].get("dt_factor", 1.0) == rec["dt_factor"]
+    assert main_rules(clogs=10).sleep_after == rec["sleep_after"]
+    sweep = tomllib.loads((Path(__file__).parents[1] / "examples" / "jamming_sweep.toml")
+                          .read_text())
+    assert sweep["base"]["model"] == DEFAULT_SCENE["model"]
+    assert sweep["base"].get("run", {}).get("dt_factor", 1.0) == rec["dt_factor"]
+    assert sweep["campaign"].get("sleep_after", 0.0) == rec["sleep_after"]

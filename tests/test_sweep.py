@@ -300,14 +300,30 @@ def test_grid_tables_are_a_union_of_products(tmp_path):
 
 
 def test_the_example_sweep_at_smoke_size(tmp_path):
-    # examples/jamming_sweep.toml as shipped (disks and cows, 2 outlets, 2 seeds), one clog
-    # per run: a LocalCluster with two workers in CI
-    example = Path(__file__).parents[1] / "examples" / "jamming_sweep.toml"
+    # examples/jamming_sweep.toml as shipped (disks and cows, its model, levers and rules)
+    # with one seed and one clog per run: four campaigns on a LocalCluster with two workers
+    import json
+    import re
+
+    text = (Path(__file__).parents[1] / "examples" / "jamming_sweep.toml").read_text()
+    text, seeds = re.subn(r'"run.seed" = \[[^\]]*\]', '"run.seed" = [1]', text)
+    assert seeds == 1
+    example = tmp_path / "jamming_sweep.toml"
+    example.write_text(text)
     out = tmp_path / "jamming"
     assert main(["sweep", str(example), "--out", str(out), "--clogs", "1", "--max-time", "30",
                  "--quiet"]) == 0
     rows = _rows(out / "runs.csv")
-    assert len(rows) == 8 and all(r["status"] == "done" for r in rows), rows
+    assert len(rows) == 4 and all(r["status"] == "done" for r in rows), rows
+    import tomllib
+
+    shipped = tomllib.loads(text)  # each run's row says which settings it ran with
+    for r in rows:
+        assert float(r["kn"]) == shipped["base"]["model"]["kn"]
+        assert float(r["dt_factor"]) == shipped["base"].get("run", {}).get("dt_factor", 1.0)
+        assert float(r["sleep_after"]) == shipped["campaign"].get("sleep_after", 0.0)
+        result = json.loads((out / "runs" / r["run"] / "result.json").read_text())
+        assert float(r["dt"]) == pytest.approx(result["dt"], rel=1e-12) and result["dt"] > 0
     agg = _rows(out / "aggregate.csv")
     assert sorted((a["shape"], float(a["outlet"])) for a in agg) == [
         ("cow", 2.5), ("cow", 3.0), ("disk", 2.5), ("disk", 3.0)]

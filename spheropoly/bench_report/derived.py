@@ -161,31 +161,33 @@ def _recommend_gas(res, bound=1e-3):
             "rate": 1e9 / pick["ns_per_particle_step"], "grains": it["gas"]["grains"]}
 
 
-def recommend_clogging(root=None, relpath=CLOG_SETTINGS):
+def recommend_clogging(root=None, relpath=CLOG_SETTINGS, shapes=("disk", "cow")):
     """The settings for clogging campaigns in the main job's silo, from
-    benchmarks/clog_settings.json: the levers (Δt factor, sleep_after) where every shape
-    measured has ⟨s⟩ and Q unchanged by them (the 95 % interval of levers / main inside the
-    file's margins), else the main job's own. None when the file is missing or unreadable."""
+    benchmarks/clog_settings.json: the levers (Δt factor, sleep_after) where every one of
+    ``shapes`` (the main job's) was measured and has ⟨s⟩ and Q unchanged by them (the 95 %
+    interval of levers / main inside the file's margins), else the main job's own. None when
+    the file is missing or unreadable."""
     root = Path(root) if root is not None else Path(__file__).resolve().parents[2]
     try:
         data = json.loads((root / relpath).read_text())
         verdicts, settings = data["verdicts"], data["settings"]
     except (OSError, ValueError, KeyError):
         return None
-    shapes = {}
+    measured = {}
     for shape, v in verdicts.items():
-        shapes[shape] = {"unchanged": bool(v["unchanged"]),
-                         "s_ratio": v["mean_avalanche"]["ratio"],
-                         "s_low": v["mean_avalanche"]["low"],
-                         "s_high": v["mean_avalanche"]["high"],
-                         "q_ratio": v["flow_rate"]["ratio"], "q_low": v["flow_rate"]["low"],
-                         "q_high": v["flow_rate"]["high"], "speedup": v["speedup_steps"],
-                         "clogs": min(r["clogs"] for r in data["rows"] if r["shape"] == shape)}
-    if not shapes:
+        measured[shape] = {
+            "unchanged": bool(v["unchanged"]), "s_ratio": v["mean_avalanche"]["ratio"],
+            "s_low": v["mean_avalanche"]["low"], "s_high": v["mean_avalanche"]["high"],
+            "q_ratio": v["flow_rate"]["ratio"], "q_low": v["flow_rate"]["low"],
+            "q_high": v["flow_rate"]["high"], "speedup": v["speedup_steps"],
+            "clogs": min(r["clogs"] for r in data["rows"] if r["shape"] == shape)}
+    if not measured:
         return None
-    use = "levers" if all(s["unchanged"] for s in shapes.values()) else "main"
-    return {"use": use, **settings[use], "shapes": shapes, "margin": data["margin"],
-            "outlet": data["outlet"], "path": relpath}
+    missing = [shape for shape in shapes if shape not in measured]
+    use = ("levers" if not missing and all(m["unchanged"] for m in measured.values())
+           else "main")
+    return {"use": use, **settings[use], "shapes": measured, "missing": missing,
+            "margin": data["margin"], "outlet": data["outlet"], "path": relpath}
 
 
 def derive_recommendations(results, root=None):
@@ -263,7 +265,10 @@ def _md_recommendations(rec):
     k = rec.get("clogging")
     if k:
         chosen = ("the levers" if k["use"] == "levers" else
-                  "the main job's own (the levers were not shown to leave the answer unchanged)")
+                  f"the main job's own (not measured: {', '.join(k['missing'])})"
+                  if k.get("missing") else
+                  "the main job's own (the levers moved ⟨s⟩ or Q beyond the margins, or the "
+                  "errors could not tell)")
         rows.append(["clogging campaigns (the main job's silo)",
                      f"Δt = {k['dt_factor']:g} × auto, sleep_after = {k['sleep_after']:g}: "
                      f"{chosen}",
@@ -274,8 +279,8 @@ def _md_recommendations(rec):
                      + f" — levers / main at outlet {k['outlet']:g} d, 95 % intervals; "
                      f"unchanged inside 1 ± {k['margin']['mean_avalanche']:g} (⟨s⟩) and "
                      f"1 ± {k['margin']['flow_rate']:g} (Q) (`{k['path']}`)",
-                     "; ".join(f"{shape}: {v['speedup']:.2f}× less work per clog with the "
-                               "levers" for shape, v in k["shapes"].items())])
+                     "; ".join(f"{shape}: the levers need 1/{v['speedup']:.2f} of the "
+                               "particle-steps per clog" for shape, v in k["shapes"].items())])
     g = rec.get("gas")
     if g and g.get("integrator"):
         rows.append(["energy-conserving gases", f"{g['integrator']}, Δt = {g['f']:g} × auto",

@@ -13,7 +13,7 @@ from .building import SKIN_HORIZON_STEPS
 #: (kernels.serial) instead: on a quiet machine two threads beat one only from about this
 #: size up (benchmarks/serial_threshold.py measures it), and a small scene then compiles only
 #: the serial kernels.
-SERIAL_BELOW = 1000
+SERIAL_BELOW = 500
 
 
 def _view(a):
