@@ -166,6 +166,8 @@ def test_the_main_job_and_its_example_sweep_run_what_the_report_recommends():
     assert main_rules(clogs=10).sleep_after == rec["sleep_after"]
     sweep = tomllib.loads((Path(__file__).parents[1] / "examples" / "jamming_sweep.toml")
                           .read_text())
-    assert sweep["base"]["model"] == DEFAULT_SCENE["model"]
+    for key, value in sweep["base"]["model"].items():  # the same silo and model
+        assert DEFAULT_SCENE["model"][key] == value, key
+    assert sweep["base"]["silo"] == DEFAULT_SCENE["silo"]
     assert sweep["base"].get("run", {}).get("dt_factor", 1.0) == rec["dt_factor"]
     assert sweep["campaign"].get("sleep_after", 0.0) == rec["sleep_after"]
