@@ -306,7 +306,8 @@ def test_the_example_sweep_at_smoke_size(tmp_path):
     import re
 
     text = (Path(__file__).parents[1] / "examples" / "jamming_sweep.toml").read_text()
-    text, seeds = re.subn(r'"run.seed" = \[[^\]]*\]', '"run.seed" = [1]', text)
+    text, seeds = re.subn(r'^"run.seed" = \[[^\]]*\]', '"run.seed" = [1]', text,
+                          flags=re.M)
     assert seeds == 1
     example = tmp_path / "jamming_sweep.toml"
     example.write_text(text)

@@ -17,8 +17,6 @@ swapped for their twins; the kernel-source stamp of kernels/__init__.py covers t
 others.
 """
 
-import types
-
 import numba as nb
 
 from . import broadphase, integrate, pair_loop
@@ -32,12 +30,14 @@ def _twin(kernel, name, **callees):
     py = kernel.py_func
     scope = dict(py.__globals__)
     scope.update(callees)
-    func = types.FunctionType(py.__code__.replace(co_name=name, co_qualname=name), scope, name,
-                              py.__defaults__, py.__closure__)
+    # type(py) is Python's function type (the kernels import only math, numba and numpy)
+    func = type(py)(py.__code__.replace(co_name=name, co_qualname=name), scope, name,
+                    py.__defaults__, py.__closure__)
     func.__qualname__ = name
     func.__module__ = py.__module__
     func.__doc__ = py.__doc__
-    options = {k: v for k, v in kernel.targetoptions.items() if k not in ("parallel", "nopython")}
+    options = {k: v for k, v in kernel.targetoptions.items()
+               if k not in ("parallel", "nopython")}
     return nb.njit(cache=True, **options)(func)
 
 
