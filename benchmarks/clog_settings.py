@@ -38,13 +38,13 @@ import math
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
-from spheropoly.studies.campaign import ClogRules
-from spheropoly.studies.shape_comparison import DEFAULT_SCENE
+from spheropoly.studies.shape_comparison import DEFAULT_SCENE, main_rules
 from spheropoly.studies.sweep import expand, run_points
 
 #: Relative change of ⟨s⟩ or Q the check must exclude (95 % interval of the ratio inside 1 ± it).
@@ -64,9 +64,10 @@ def scene_for(setting):
 
 
 def rules_for(setting, clogs):
-    """The main job's clog rules (spheropoly silo) with the setting's sleep_after."""
-    return ClogRules(clogs=clogs, max_time=150.0 * max(1, clogs // 10), restart="local",
-                     sleep_after=SETTINGS[setting]["sleep_after"]).check(source="clog_settings")
+    """The main job's clog rules (shape_comparison.main_rules) with the setting's sleep_after
+    and no movie recorded (the check needs no trajectories)."""
+    return replace(main_rules(clogs, max_time=150.0 * max(1, clogs // 10)), movie_time=0.0,
+                   sleep_after=SETTINGS[setting]["sleep_after"]).check(source="clog_settings")
 
 
 def ratio(a, a_err, b, b_err):

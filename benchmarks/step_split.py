@@ -17,7 +17,7 @@ figure), and the median of ``--repeats`` timings is reported.
 Scenes (``spheropoly.bench.settle_scene``, the benchmark scene): disks on their loose lattice
 before the fall ("falling": no contacts), the same disks settled, and settled piles of rounded
 squares and cows of equal area (the cow / square ratio of the kernel issue), and the main
-job's silo (200 disks, its own size) two time units after it opened. One thread runs the
+job's silo (200 disks, its own size) two time units after it opened (clogged, usually). One thread runs the
 serial twins of the parallel kernels (kernels/serial.py), as every one-thread simulation does.
 
 Writes ``OUT.json`` and ``OUT.md``.
@@ -119,13 +119,15 @@ def split(sim, threads, steps, repeats):
 
 
 SCENES = ("falling disks", "settled disk", "settled rounded square", "settled cow",
-          "discharging silo")
+          "opened silo")
 
 
-def discharging_silo():
+def opened_silo():
     """The main job's silo (spheropoly silo: 200 disks, 12 d wide, outlet 3 d, its model and
-    time step) filled, opened and discharging for 2 time units: the state a clogging
-    campaign spends its time in (grains falling, flowing and at rest, walls, the outlet)."""
+    time step) filled, opened and run for 2 time units with the fallen grains put back on
+    top. At this outlet it has usually clogged by then (no rebuilds in the timed steps of
+    benchmarks/sittings/2026-12-22-amd-2/step_split_silo.md): a silo at rest, walls, the
+    outlet — not yet the flowing silo of an avalanche."""
     import copy
 
     from spheropoly.io.scene_file import resolve_scene
@@ -151,8 +153,8 @@ def scenes(grains, only=SCENES):
     kinds = {"falling disks": "disk", "settled disk": "disk",
              "settled rounded square": square, "settled cow": "cow"}
     for name in only:
-        if name == "discharging silo":
-            yield name, discharging_silo()  # its own size: the main job's
+        if name == "opened silo":
+            yield name, opened_silo()  # its own size: the main job's
             continue
         sim = settle_scene(kinds[name], n=grains, threads=1)
         if name.startswith("settled"):

@@ -98,17 +98,35 @@ def _mixed_box(threads, count=96, seed=7):
 
 
 @pytest.mark.parametrize("threads", [1, 2])
-def test_the_serial_twins_give_the_parallel_kernels_trajectory(threads):
+def test_the_serial_twins_give_the_parallel_kernels_trajectory(threads, monkeypatch):
     """One-thread calls run the serial twins of the parallel kernels (kernels/serial.py):
     against the parallel kernels on one and on two threads, on a mixed pile with walls and
     friction."""
+    from spheropoly.kernels import integrate, serial as twins
+
+    calls = {"serial": 0, "parallel": 0}
+
+    def counted(name, kernel):
+        def call(*args):
+            calls[name] += 1
+            return kernel(*args)
+        return call
+
+    # which kernel each run really stepped on (the simulation looks them up at every call)
+    monkeypatch.setattr(twins, "advance", counted("serial", twins.advance))
+    monkeypatch.setattr(integrate, "advance", counted("parallel", integrate.advance))
     runs = []
     for serial in (True, False):
         sim = _mixed_box(1 if serial else threads)  # the twins, or the parallel kernels
         sim.serial_twins = serial  # on `threads` threads
         assert sim.serial_kernels() is serial
+        before = dict(calls)
         sim.run(until=2.5)  # the drop, the impacts and a pile
         assert sim.step_count >= STEPS
+        took = "serial" if serial else "parallel"
+        assert calls[took] > before[took]
+        assert calls["parallel" if serial else "serial"] == before["parallel" if serial
+                                                                   else "serial"]
         runs.append(_state(sim))
         contacts = sim.contact_count()
     assert contacts > 60  # a pile that touches, itself and the walls

@@ -8,7 +8,7 @@ functions compiled without ``parallel`` — ``prange`` is then ``range`` — and
 ``advance`` calls the twins of the other two. Same code, same order of every sum: the
 trajectories are bitwise those of the parallel kernels on any thread count
 (tests/test_specialised_paths.py). The simulation picks them when its calls run on one
-thread (spheropoly.simulation.reading.Reading.serial_kernels), so a small scene or a sweep's
+thread (``Simulation.serial_kernels()``, spheropoly/simulation/reading.py), so a small scene or a sweep's
 one-thread worker compiles only these.
 
 Each twin is a copy of the function object with its own name (so numba's cache keeps its

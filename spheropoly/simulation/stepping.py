@@ -27,30 +27,30 @@ class Stepping:
         # are placed or walls switched — runs on the tuner's thread count: on a busy machine
         # one recomputation on two threads costs ~17 ms, more than a thousand steps
         # (the serial kernels run on one thread: the tuner has nothing to pick)
-        if self.serial_kernels():
+        serial = self.serial_kernels()
+        if serial:
             before = numba.get_num_threads()
             numba.set_num_threads(1)
         else:
             before = self.tuner.use()
         try:
             if _CALLED:
-                return self._kernel(steps, compute_only, resume)
+                return self._kernel(steps, compute_only, resume, serial)
             # this process's first kernel call compiles the kernels or loads them from the
             # cache: processes starting together take turns, so one compiles and the others
             # load its result (kernels/__init__.py)
             with first_call_lock():
-                result = self._kernel(steps, compute_only, resume)
+                result = self._kernel(steps, compute_only, resume, serial)
             _CALLED.append(True)
             return result
         finally:
             if numba.get_num_threads() != before:
                 numba.set_num_threads(before)
 
-    def _kernel(self, steps, compute_only, resume):
+    def _kernel(self, steps, compute_only, resume, serial):
         m, w = self.model, self.wall_model
         exit_y = self._exit if self._exit is not None else -np.inf
         coef = K.GEAR_COEF_DAMPED if m.velocity_dependent else K.GEAR_COEF
-        serial = self.serial_kernels()
         return (KS.advance if serial else K.advance)(
             steps, INTEGRATORS[self.integrator], self.dt, self.gravity, self._rotate,
             1 if compute_only else (2 if resume else 0), self.time, self._pos, self._ang, self._g_rot,
