@@ -55,27 +55,16 @@ def _pair_args(sim):
     # Δt = 0: springs not advanced; the thread count of this call
     consts = np.array([0.0, sim.max_overlap_fraction, 0.0, numba.get_num_threads(),
                        1.0 if sim.disks_only_path() else 0.0])
-    return (int(sim._counts[0]), sim._pair_i, sim._pair_j, sim._pair_kind, sim._pair_gamma,
-            sim._f_start, sim._f_side, sim._f_v, sim._f_e, sim._f_gap, sim._f_spring, sim._pos,
-            sim._vel, sim._omg, sim._g_disp, sim._shape_of, sim._gvoff, sim._wv,
-            sim._packed.offsets, sim._packed.counts, sim._packed.radii, sim._g_rad,
-            sim._edge_inv_len2,
-            sim._wall_rows, sim.model.params(), sim.wall_model.params(), sim.model.normal_id,
-            sim.model.tangential_id, consts, sim._pair_out)
+    grains, shapes, walls, laws, lists, _, work, _, _ = sim._records()
+    return (int(sim._counts[0]), lists, grains, shapes, walls, laws, consts, work.pair_out)
 
 
 def _rebuild_args(sim):
     nf = int(sim._counts[1])
     sim._old_key[:nf] = sim._f_key[:nf]
     sim._old_spring[:nf] = sim._f_spring[:nf]
-    return (sim._pos, sim._ang, sim._g_rot, sim._vel, sim._omg, sim._active, sim._shape_of,
-            sim._gvoff, sim._wv, sim._packed.counts, sim._packed.radii,
-            sim._packed.bounding_radii, sim._wall_a, sim._wall_b, sim._wall_r, sim._wall_on,
-            sim._domain, sim._skin_rule, sim._g_skin, sim._cell_head, sim._cell_next,
-            sim._pair_i, sim._pair_j, sim._pair_kind, sim._f_start, sim._f_side, sim._f_v,
-            sim._f_e, sim._f_key, sim._f_gap, sim._f_spring, sim._old_key, sim._old_spring, nf,
-            sim._g_pstart, sim._g_plist, sim._pos_ref, sim._ang_ref, sim._g_disp, sim._scratch,
-            sim._g_count, sim._staging, *sim._edge_grid)
+    grains, shapes, walls, _, lists, staging, _, _, _ = sim._records()
+    return grains, shapes, walls, lists, staging, nf
 
 
 def _median_time(call, repeats):
@@ -99,7 +88,7 @@ def split(sim, threads, steps, repeats):
     rebuilds_per_step = (int(sim._counts[2]) - r0) / steps
     numba.set_num_threads(threads)
     args = _pair_args(sim)
-    empty = (0,) + args[1:]  # the cost of the call itself (unboxing 30 arguments), taken off
+    empty = (0,) + args[1:]  # the cost of the call itself (unboxing the records), taken off
     pairs = (_median_time(lambda: all_pair_forces(*args), repeats)
              - _median_time(lambda: all_pair_forces(*empty), repeats))
     numba.set_num_threads(threads)

@@ -379,14 +379,13 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
 
 
 @nb.njit(cache=True, parallel=True)
-def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
-            wall_a, wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next,
-            pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring,
-            old_key, old_spring, n_old, g_pstart, g_plist, pos_ref, ang_ref, g_disp, scratch,
-            g_count, staging, grid_meta, grid_start, grid_cells, grid_edges):
+def rebuild(grains, shapes, walls, lists, staging, n_old):
     """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
 
-    The features are generated once: each grain writes its pairs and features into its own
+    The arguments are the named tuples of kernels/records.py and ``staging`` (below);
+    ``n_old``: the features of
+    the previous lists, whose keys and springs are in ``lists.old_key``/``old_spring``. The
+    features are generated once: each grain writes its pairs and features into its own
     slot of the ``staging`` lists (tuple: pair i, j, kind, first feature, feature side,
     vertex, edge, key, gap), a slot sized from that grain's counts at the previous build plus a
     margin; a parallel copy then packs the slots in grain order. The few grains that
@@ -405,6 +404,22 @@ def rebuild(pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad
     fixed skin. The cell size must cover twice the bounding radius plus the
     largest pair skin.
     """
+    # the records' fields as locals (kernels/records.py): the parallel loops are handed only
+    # the arrays they use
+    pos, ang, g_rot, vel, omg = grains.pos, grains.ang, grains.rot, grains.vel, grains.omg
+    active, shape_of, gvoff, wv = grains.active, grains.shape_of, grains.gvoff, grains.wv
+    s_cnt, s_rad, s_bound = shapes.counts, shapes.radii, shapes.bounds
+    grid_meta, grid_start = shapes.grid_meta, shapes.grid_start
+    grid_cells, grid_edges = shapes.grid_cells, shapes.grid_edges
+    wall_a, wall_b, wall_r, wall_on = walls.a, walls.b, walls.r, walls.on
+    domain, skin_rule, g_skin, g_disp = lists.domain, lists.skin_rule, lists.skin, lists.disp
+    pos_ref, ang_ref = lists.pos_ref, lists.ang_ref
+    cell_head, cell_next = lists.cell_head, lists.cell_next
+    pair_i, pair_j, pair_kind, f_start = lists.pair_i, lists.pair_j, lists.pair_kind, lists.f_start
+    f_side, f_v, f_e, f_key, f_gap = lists.f_side, lists.f_v, lists.f_e, lists.f_key, lists.f_gap
+    f_spring, old_key, old_spring = lists.f_spring, lists.old_key, lists.old_spring
+    g_pstart, g_plist = lists.g_pstart, lists.g_plist
+    scratch, g_count = lists.scratch, lists.g_count
     t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key, t_gap = staging
     n = pos.shape[0]
     xmin = domain[0]

@@ -253,12 +253,11 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, ri, rj, law, gamma, normal_i
 
 
 @nb.njit(**HOT)
-def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e, f_gap,
-                f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off, s_cnt, s_rad,
-                g_rad, e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts, out):
+def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
     """Sum the contact forces of each pair p of ``p0`` … ``p1`` − 1 into ``out[p]``.
 
-    ``pair_gamma[p]``: the pair's damping coefficient [force·time/length]
+    The arguments are the named tuples of kernels/records.py; below, the fields by their
+    local names. ``pair_gamma[p]``: the pair's damping coefficient [force·time/length]
     (:func:`pair_damping`).
     ``out[p]`` = (F_x on i, F_y on i, torque on i, torque on j, energy dissipated this step,
     stored energy, worst δ / allowed δ — or CORE_CROSSING if the cores cross —, number of
@@ -266,12 +265,11 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
     receives −F. ``f_spring`` ``[F, 2]``: per feature the tangential spring [length] and the
     entry codes of the vertex pairs it hosts (3 bits per end; see the module docstring).
     ``e_inv2``: 1/|E|² of each packed core edge [1/length²] (saves a division per feature).
-    ``walls``: float64 ``[W, 5]`` rows (x_a, y_a, x_b, y_b, radius) [length]: one array, not
-    three, to keep the argument list short (CPython passes a call of more than 30 arguments
-    as ``*args``); for the same reason ``consts`` = (Δt of the laws [time],
-    max_overlap_fraction [-], slack added to the displacement budget below [length]: 0, or ∞
-    to skip nothing; for kernels.pair_loop.all_pair_forces, the thread count; and 1 if every
-    grain is a disk, else 0). ``g_rad``: each grain's sweep radius [length]. With every grain
+    ``wall_rows``: float64 ``[W, 5]`` rows (x_a, y_a, x_b, y_b, radius) [length].
+    ``consts`` = (Δt of the laws [time], max_overlap_fraction [-], slack added to the
+    displacement budget below [length]: 0, or ∞ to skip nothing; for
+    kernels.pair_loop.all_pair_forces, the thread count; and 1 if every grain is a disk,
+    else 0). ``g_rad``: each grain's sweep radius [length]. With every grain
     a disk the grain–grain pairs go to the disk path without looking up the two shapes (four
     dependent loads per pair; the settled disk step's gain on one thread is in
     benchmarks/sittings/2026-12-22-amd/compare_disks_only_1thread.txt); the numbers are the
@@ -282,6 +280,16 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
     gap exceeds them is still apart: it is skipped without touching its geometry (its spring
     was zeroed at the build). In a settled pile that is most features.
     """
+    # the records' fields as locals (kernels/records.py)
+    pair_i, pair_j, pair_kind, pair_gamma = (lists.pair_i, lists.pair_j, lists.pair_kind,
+                                             lists.pair_gamma)
+    f_start, f_side, f_v, f_e = lists.f_start, lists.f_side, lists.f_v, lists.f_e
+    f_gap, f_spring, g_disp = lists.f_gap, lists.f_spring, lists.disp
+    pos, vel, omg, g_rad = grains.pos, grains.vel, grains.omg, grains.rad
+    shape_of, gvoff, wv = grains.shape_of, grains.gvoff, grains.wv
+    s_off, s_cnt, s_rad, e_inv2 = shapes.offsets, shapes.counts, shapes.radii, shapes.edge_inv_len2
+    wall_rows = walls.rows
+    law_gg, law_gw, normal_id, tangential_id = laws.grain, laws.wall, laws.normal, laws.tangential
     dt = consts[0]
     max_overlap_fraction = consts[1]
     disks_only = consts[4] > 0.0  # every grain a disk: no shape to look up (see below)
@@ -340,7 +348,7 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
             vyj = 0.0
             wj = 0.0
             nj = 2
-            rj = walls[j, 4]
+            rj = wall_rows[j, 4]
             offj = 0
             eoffj = 0
             law = law_gw
@@ -393,8 +401,8 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
                     px = xj if nj == 1 else wv[offj + v, 0]
                     py = yj if nj == 1 else wv[offj + v, 1]
                 else:
-                    px = walls[j, 0] if v == 0 else walls[j, 2]
-                    py = walls[j, 1] if v == 0 else walls[j, 3]
+                    px = wall_rows[j, 0] if v == 0 else wall_rows[j, 2]
+                    py = wall_rows[j, 1] if v == 0 else wall_rows[j, 3]
                 if e < 0:  # the other body is a disk: its centre
                     if not s0:  # (P, centre) is a vertex pair, hosted once: from side 0
                         f_spring[f, 0] = 0.0
@@ -413,10 +421,10 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
                     t = 0.0
                 else:
                     if s0 and kind == KIND_WALL:
-                        ax = walls[j, 0]
-                        ay = walls[j, 1]
-                        bx = walls[j, 2]
-                        by = walls[j, 3]
+                        ax = wall_rows[j, 0]
+                        ay = wall_rows[j, 1]
+                        bx = wall_rows[j, 2]
+                        by = wall_rows[j, 3]
                         ex = bx - ax
                         ey = by - ay
                         t = ((px - ax) * ex + (py - ay) * ey) * (1.0 / (ex * ex + ey * ey))
@@ -471,8 +479,8 @@ def pair_forces(p0, p1, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, 
                     crossed = crossed or _owner_edge_crosses(wv, offj, nj, v, px, py, ax, ay, bx,
                                                              by)
                 else:  # a wall end against a pill's core
-                    crossed = crossed or _segments_cross(walls[j, 0], walls[j, 1], walls[j, 2],
-                                                         walls[j, 3], ax, ay, bx, by)
+                    crossed = crossed or _segments_cross(wall_rows[j, 0], wall_rows[j, 1], wall_rows[j, 2],
+                                                         wall_rows[j, 3], ax, ay, bx, by)
             if s0:
                 # vertex pairs (P, W), W a vertex of the other body, each hosted by one feature:
                 # a polygon's W at the edge that starts there, a pill's or wall's two ends at its

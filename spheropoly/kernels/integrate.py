@@ -175,48 +175,52 @@ def elastic_shares(active, g_pstart, g_plist, pair_kind, pair_out, g_energy):
 
 
 @nb.njit(cache=True, parallel=True)
-def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
-            pos, ang, g_rot, vel, omg, acc, alp, inv_mass, inv_inertia, active, shape_of, gvoff,
-            wv,
-            sv, s_off, s_cnt, s_rad, s_bound, g_rad, e_inv2, wall_a, wall_b, wall_r, walls,
-            wall_on,
-            law_gg, law_gw, normal_id, tangential_id, max_overlap_fraction, skip_far, threads,
-            disks_only,
-            gear, gear_coef,
-            domain, skin_rule, g_skin, cell_head, cell_next,
-            pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e, f_key, f_gap,
-            f_spring, old_key, old_spring, counts, g_pstart, g_plist, pos_ref, ang_ref, scratch,
-            g_count,
-            staging,
-            grid_meta, grid_start, grid_cells, grid_edges,
-            pair_out, g_flag, g_disp, g_cross,
-            exit_y, exit_enabled, exited, ev_time, ev_grain, ev_vel, ev_count,
-            ledger, g_energy, diag):
-    """Advance ``n_steps`` steps of ``dt`` [time]; returns (steps done, stop code).
+def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally):
+    """Advance ``run.n_steps`` steps of ``run.dt`` [time]; returns (steps done, stop code).
 
-    ``mode``: 0 = step; 1 = do no step, rebuild lists and compute forces/accelerations for
-    the current state (before the first step, after the grains change); 2 = finish a step
-    that a list overflow interrupted after its pre-force update (rebuild, forces, post-force
-    update), then go on.
-    ``counts`` = [n_pairs, n_features, rebuilds]; ``ledger`` = [-, -, stop value];
-    ``g_energy`` ``[N, 2]`` = per grain, the energy its contacts dissipated since the arrays
-    were built [energy] — half of each grain–grain pair's, all of a grain–wall pair's, summed
-    in the grain's list order, so that the totals (summed in Python) do not depend on the
-    thread count — and (written by :func:`elastic_shares`, not here) the elastic energy of
-    its contacts; ``diag`` receives
-    (grain, other, pair, step) of a stop and ``ledger[2]`` its value (overlap ratio or needed
-    list size).
-    ``g_rot``: each grain's frame (cos θ, sin θ, θ), see :func:`_rotation`.
-    ``g_rad``: each grain's sweep radius [length]; ``disks_only``: every grain is a disk, so
-    the pair loop takes the disk path without looking up shapes (kernels.contact.pair_forces;
-    False takes the general dispatch, the same numbers: a check).
-    ``threads``: the numba thread count of this call (the pair loop's blocks are cut for it;
-    asked for in Python: numba's own query makes a kernel uncacheable).
-    ``skip_far``: let the force kernel skip features still apart by their gap (the default;
-    False is for checking that skipping changes nothing).
-    ``skin_rule``, ``g_skin``: the half-skin rule and each grain's half-skin of the current
-    lists (see kernels.broadphase.rebuild) [length, length, time], [length].
+    The arguments are the named tuples of kernels/records.py (what each field holds, with
+    units, is written there) and the list build's ``staging`` slots
+    (kernels.broadphase.rebuild). ``run.mode``: 0 = step; 1 = do no step, rebuild lists and
+    compute forces/accelerations for the current state (before the first step, after the
+    grains change); 2 = finish a step that a list overflow interrupted after its pre-force
+    update (rebuild, forces, post-force update), then go on.
+    ``tally.g_energy`` ``[N, 2]`` = per grain, the energy its contacts dissipated since the
+    arrays were built [energy] — half of each grain–grain pair's, all of a grain–wall pair's,
+    summed in the grain's list order, so that the totals (summed in Python) do not depend on
+    the thread count — and (written by :func:`elastic_shares`, not here) the elastic energy
+    of its contacts; ``tally.diag`` receives (grain, other, pair, step) of a stop and
+    ``tally.ledger[2]`` its value (overlap ratio or needed list size).
+    ``grains.rot``: each grain's frame (cos θ, sin θ, θ), see :func:`_rotation`.
+    ``run.disks_only``: every grain is a disk, so the pair loop takes the disk path without
+    looking up shapes (kernels.contact.pair_forces; False takes the general dispatch, the
+    same numbers: a check). ``run.threads``: the numba thread count of this call (the pair
+    loop's blocks are cut for it; asked for in Python: numba's own query makes a kernel
+    uncacheable). ``run.skip_far``: let the force kernel skip features still apart by their
+    gap (the default; False is for checking that skipping changes nothing).
+    ``lists.skin_rule``, ``lists.skin``: the half-skin rule and each grain's half-skin of the
+    current lists (see kernels.broadphase.rebuild).
     """
+    # the records' fields as locals: the parallel loops below are handed only the arrays
+    # they use (each array handed to a parallel region costs compile time)
+    n_steps, integrator, dt, gravity = run.n_steps, run.integrator, run.dt, run.gravity
+    rotate, mode, t0, threads = run.rotate, run.mode, run.t0, run.threads
+    gear_coef = run.gear_coef
+    pos, ang, g_rot, vel, omg = grains.pos, grains.ang, grains.rot, grains.vel, grains.omg
+    acc, alp, inv_mass, inv_inertia = grains.acc, grains.alp, grains.inv_mass, grains.inv_inertia
+    active, shape_of, gvoff, wv, gear = (grains.active, grains.shape_of, grains.gvoff, grains.wv,
+                                         grains.gear)
+    sv, s_off, s_cnt = shapes.vertices, shapes.offsets, shapes.counts
+    s_rad, s_bound = shapes.radii, shapes.bounds
+    g_skin, g_disp, pos_ref, ang_ref = lists.skin, lists.disp, lists.pos_ref, lists.ang_ref
+    pair_i, pair_j, pair_kind, pair_gamma = (lists.pair_i, lists.pair_j, lists.pair_kind,
+                                             lists.pair_gamma)
+    f_key, f_spring, old_key, old_spring = (lists.f_key, lists.f_spring, lists.old_key,
+                                            lists.old_spring)
+    counts, g_pstart, g_plist = lists.counts, lists.g_pstart, lists.g_plist
+    pair_out, g_flag, g_cross = work.pair_out, work.g_flag, work.g_cross
+    exit_y, exit_enabled, exited = exits.y, exits.enabled, exits.exited
+    ev_time, ev_grain, ev_vel, ev_count = exits.time, exits.grain, exits.vel, exits.count
+    ledger, g_energy, diag = tally.ledger, tally.g_energy, tally.diag
     n = pos.shape[0]
     gx = gravity[0]
     gy = gravity[1]
@@ -230,10 +234,10 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
     # pair's displacement budget — infinite turns the skip of far features off (a check) —,
     # the thread count, and whether every grain is a disk
     consts = np.empty(5)
-    consts[1] = max_overlap_fraction
-    consts[2] = 0.0 if skip_far else math.inf
+    consts[1] = run.max_overlap_fraction
+    consts[2] = 0.0 if run.skip_far else math.inf
     consts[3] = threads
-    consts[4] = 1.0 if disks_only else 0.0
+    consts[4] = 1.0 if run.disks_only else 0.0
     while (first and compute_only) or done < steps:
         # ---- 1. pre-force update -------------------------------------------------------
         # the rebuild decision and the exit count are reductions of this same loop: every
@@ -366,12 +370,8 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
                 old_key[f] = f_key[f]
                 old_spring[f, 0] = f_spring[f, 0]
                 old_spring[f, 1] = f_spring[f, 1]
-            code, np_, nf, culprit = rebuild(
-                pos, ang, g_rot, vel, omg, active, shape_of, gvoff, wv, s_cnt, s_rad, s_bound,
-                wall_a, wall_b, wall_r, wall_on, domain, skin_rule, g_skin, cell_head, cell_next,
-                pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, f_spring,
-                old_key, old_spring, nf_old, g_pstart, g_plist, pos_ref, ang_ref, g_disp, scratch,
-                g_count, staging, grid_meta, grid_start, grid_cells, grid_edges)
+            code, np_, nf, culprit = rebuild(grains, shapes, walls, lists, staging,
+                                              nf_old)
             if code != REBUILD_OK:
                 diag[0] = culprit
                 diag[1] = np_
@@ -383,16 +383,14 @@ def advance(n_steps, integrator, dt, gravity, rotate, mode, t0,
             counts[0] = np_
             counts[1] = nf
             counts[2] += 1
-            pair_damping(np_, pair_i, pair_j, pair_kind, inv_mass, law_gg, law_gw, pair_gamma)
+            pair_damping(np_, pair_i, pair_j, pair_kind, inv_mass, laws.grain, laws.wall,
+                         pair_gamma)
         # ---- 3. contact forces ----------------------------------------------------------
         n_pairs = counts[0]
         # forces of the current state without a step: Δt = 0 for the laws, so that tangential
         # springs are not advanced (ξ += v_t Δt) by a mere recomputation (refresh, first build)
         consts[0] = 0.0 if (first and compute_only) else dt
-        all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v,
-                        f_e, f_gap, f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off,
-                        s_cnt, s_rad, g_rad, e_inv2, walls, law_gg, law_gw, normal_id,
-                        tangential_id, consts, pair_out)
+        all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts, pair_out)
         # ---- 4. accelerations and post-force update -------------------------------------
         flagged = 0
         stepping = not (first and compute_only)

@@ -35,19 +35,18 @@ def pair_damping(n_pairs, pair_i, pair_j, pair_kind, inv_mass, law_gg, law_gw, p
 
 
 # the fewest pairs per block of the parallel pair loop. A block is one call of pair_forces,
-# whose ~30 array arguments cost ~0.35 µs to pass (5 ns a pair at 64 pairs a block, settled
-# disks): the loop makes four blocks per thread, none smaller than this
+# whose arrays cost ~0.35 µs to pass (measured with its 30 arrays as separate arguments,
+# before they came as records: 5 ns a pair at 64 pairs a block, settled disks): the loop
+# makes four blocks per thread, none smaller than this
 PAIR_BLOCK = 64
 BLOCKS_PER_THREAD = 4
 
 
 @nb.njit(cache=True, parallel=True)
-def all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_side, f_v, f_e,
-                    f_gap, f_spring, pos, vel, omg, g_disp, shape_of, gvoff, wv, s_off, s_cnt,
-                    s_rad, g_rad, e_inv2, walls, law_gg, law_gw, normal_id, tangential_id, consts,
-                    out):
+def all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts, out):
     """:func:`pair_forces` of pairs 0 … ``n_pairs`` − 1, in parallel blocks (each pair
     into its own row of ``out``: no atomics, the same result for any thread count and block).
+    The records are kernels/records.py's.
 
     Blocks, each a call: numba's parallel passes (fusion, pre-lowering, lowering) grow faster
     than linearly with a loop's body, and the contact code inlined into a parallel loop was
@@ -58,7 +57,5 @@ def all_pair_forces(n_pairs, pair_i, pair_j, pair_kind, pair_gamma, f_start, f_s
     n_blocks = (n_pairs + size - 1) // size
     for b in nb.prange(n_blocks):
         p0 = np.int64(b) * size
-        pair_forces(p0, min(p0 + size, np.int64(n_pairs)), pair_i, pair_j, pair_kind,
-                    pair_gamma, f_start, f_side, f_v, f_e, f_gap, f_spring, pos, vel, omg, g_disp,
-                    shape_of, gvoff, wv, s_off, s_cnt, s_rad, g_rad, e_inv2, walls, law_gg, law_gw,
-                    normal_id, tangential_id, consts, out)
+        pair_forces(p0, min(p0 + size, np.int64(n_pairs)), lists, grains, shapes, walls, laws,
+                    consts, out)

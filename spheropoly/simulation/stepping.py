@@ -10,6 +10,7 @@ import numpy as np
 from ..errors import ConfigError, SimulationError
 from ..kernels import first_call_lock
 from ..kernels import integrate as K
+from ..kernels import records as R
 from ..kernels import serial as KS
 from ..kernels.contact import CORE_CROSSING
 
@@ -48,33 +49,48 @@ class Stepping:
                 numba.set_num_threads(before)
 
     def _kernel(self, steps, compute_only, resume, serial):
-        m, w = self.model, self.wall_model
-        exit_y = self._exit if self._exit is not None else -np.inf
-        coef = K.GEAR_COEF_DAMPED if m.velocity_dependent else K.GEAR_COEF
-        return (KS.advance if serial else K.advance)(
-            steps, INTEGRATORS[self.integrator], self.dt, self.gravity, self._rotate,
-            1 if compute_only else (2 if resume else 0), self.time, self._pos, self._ang, self._g_rot,
-            self._vel, self._omg, self._acc,
-            self._alp, self._inv_mass, self._inv_inertia, self._active, self._shape_of, self._gvoff,
-            self._wv, self._packed.vertices, self._packed.offsets, self._packed.counts,
-            self._packed.radii, self._packed.bounding_radii, self._g_rad,
-            self._edge_inv_len2, self._wall_a,
-            self._wall_b, self._wall_r, self._wall_rows, self._wall_on, m.params(), w.params(), m.normal_id,
-            m.tangential_id,
-            self.max_overlap_fraction, self.skip_far_features,
-            1 if serial else numba.get_num_threads(),
-            self.disks_only_path(),
-            self._gear, coef, self._domain,
-            self._skin_rule, self._g_skin, self._cell_head,
-            self._cell_next, self._pair_i, self._pair_j, self._pair_kind, self._pair_gamma,
-            self._f_start, self._f_side,
-            self._f_v, self._f_e, self._f_key, self._f_gap, self._f_spring, self._old_key,
-            self._old_spring,
-            self._counts, self._g_pstart, self._g_plist, self._pos_ref, self._ang_ref, self._scratch,
-            self._g_count, self._staging, *self._edge_grid,
-            self._pair_out, self._g_flag, self._g_disp, self._g_cross, exit_y,
-            self._exit is not None, self._exited, self._ev_time, self._ev_grain, self._ev_vel,
-            self._ev_count, self._ledger, self._g_energy, self._diag)
+        run = R.Run(
+            n_steps=steps, integrator=INTEGRATORS[self.integrator], dt=self.dt,
+            gravity=self.gravity, rotate=self._rotate,
+            mode=1 if compute_only else (2 if resume else 0), t0=self.time,
+            max_overlap_fraction=self.max_overlap_fraction, skip_far=self.skip_far_features,
+            threads=1 if serial else numba.get_num_threads(),
+            disks_only=self.disks_only_path(),
+            gear_coef=K.GEAR_COEF_DAMPED if self.model.velocity_dependent else K.GEAR_COEF)
+        return (KS.advance if serial else K.advance)(run, *self._records())
+
+    def _records(self):
+        """The kernels' named arguments (kernels/records.py) over this simulation's arrays —
+        built at each call, since a list overflow or a load replaces arrays."""
+        m, w, packed = self.model, self.wall_model, self._packed
+        grains = R.Grains(
+            pos=self._pos, ang=self._ang, rot=self._g_rot, vel=self._vel, omg=self._omg,
+            acc=self._acc, alp=self._alp, inv_mass=self._inv_mass,
+            inv_inertia=self._inv_inertia, active=self._active, shape_of=self._shape_of,
+            gvoff=self._gvoff, rad=self._g_rad, wv=self._wv, gear=self._gear)
+        shapes = R.Shapes(packed.vertices, packed.offsets, packed.counts, packed.radii,
+                          packed.bounding_radii, self._edge_inv_len2, *self._edge_grid)
+        walls = R.Walls(a=self._wall_a, b=self._wall_b, r=self._wall_r, rows=self._wall_rows,
+                        on=self._wall_on)
+        laws = R.Laws(grain=m.params(), wall=w.params(), normal=m.normal_id,
+                      tangential=m.tangential_id)
+        lists = R.Lists(
+            domain=self._domain, skin_rule=self._skin_rule, skin=self._g_skin,
+            disp=self._g_disp, pos_ref=self._pos_ref, ang_ref=self._ang_ref,
+            cell_head=self._cell_head, cell_next=self._cell_next, pair_i=self._pair_i,
+            pair_j=self._pair_j, pair_kind=self._pair_kind, pair_gamma=self._pair_gamma,
+            f_start=self._f_start, f_side=self._f_side, f_v=self._f_v, f_e=self._f_e,
+            f_key=self._f_key, f_gap=self._f_gap, f_spring=self._f_spring,
+            old_key=self._old_key, old_spring=self._old_spring, counts=self._counts,
+            g_pstart=self._g_pstart, g_plist=self._g_plist, scratch=self._scratch,
+            g_count=self._g_count)
+        work = R.Work(pair_out=self._pair_out, g_flag=self._g_flag, g_cross=self._g_cross)
+        exits = R.Exits(y=self._exit if self._exit is not None else -np.inf,
+                        enabled=self._exit is not None, exited=self._exited,
+                        time=self._ev_time, grain=self._ev_grain, vel=self._ev_vel,
+                        count=self._ev_count)
+        tally = R.Tally(ledger=self._ledger, g_energy=self._g_energy, diag=self._diag)
+        return grains, shapes, walls, laws, lists, self._staging, work, exits, tally
 
     def refresh(self):
         """Rebuild lists and forces for the current state (after the scene changed)."""
