@@ -17,7 +17,8 @@ figure), and the median of ``--repeats`` timings is reported.
 Scenes (``spheropoly.bench.settle_scene``, the benchmark scene): disks on their loose lattice
 before the fall ("falling": no contacts), the same disks settled, and settled piles of rounded
 squares and cows of equal area (the cow / square ratio of the kernel issue), and the main
-job's silo (200 disks, its own size) two time units after it opened (clogged, usually). One thread runs the
+job's silo (200 disks, its own size) two time units after it opened (clogged, usually) and
+0.25 after (flowing). One thread runs the
 serial twins of the parallel kernels (kernels/serial.py), as every one-thread simulation does.
 
 Writes ``OUT.json`` and ``OUT.md``.
@@ -53,10 +54,12 @@ def _three_regions(a, steps):
 
 def _pair_args(sim):
     # Δt = 0: springs not advanced; the thread count of this call
+    # (the rows only, not summed per grain: the sums are part of the per-grain passes)
     consts = np.array([0.0, sim.max_overlap_fraction, 0.0, numba.get_num_threads(),
-                       1.0 if sim.disks_only_path() else 0.0])
+                       1.0 if sim.disks_only_path() else 0.0, 0.0])
     grains, shapes, walls, laws, lists, _, work, _, _ = sim._records()
-    return (int(sim._counts[0]), lists, grains, shapes, walls, laws, consts, work.pair_out)
+    return (int(sim._counts[0]), lists, grains, shapes, walls, laws, consts, work.pair_out,
+            work.g_sums)
 
 
 def _rebuild_args(sim):
@@ -108,15 +111,17 @@ def split(sim, threads, steps, repeats):
 
 
 SCENES = ("falling disks", "settled disk", "settled rounded square", "settled cow",
-          "opened silo")
+          "opened silo", "flowing silo")
 
 
-def opened_silo():
+def opened_silo(recycles=40):
     """The main job's silo (spheropoly silo: 200 disks, 12 d wide, outlet 3 d, its model and
-    time step) filled, opened and run for 2 time units with the fallen grains put back on
-    top. At this outlet it has usually clogged by then (no rebuilds in the timed steps of
+    time step) filled, opened and run for ``recycles`` × 0.05 time units with the fallen
+    grains put back on top, as in a campaign. After 2 time units (40, "opened silo") it has
+    usually clogged at this outlet (no rebuilds in the timed steps of
     benchmarks/sittings/2026-12-22-amd-2/step_split_silo.md): a silo at rest, walls, the
-    outlet — not yet the flowing silo of an avalanche."""
+    outlet. After 0.25 ("flowing silo") it is discharging: grains falling through the
+    outlet, rebuilds, the flow a clogging campaign spends its steps on."""
     import copy
 
     from spheropoly.io.scene_file import resolve_scene
@@ -129,7 +134,7 @@ def opened_silo():
     silo = build_silo(resolve_scene(scene, source="step_split"))
     silo.fill(progress=False)
     silo.open()
-    for _ in range(40):  # 2 time units, the fallen grains put back on top as in a campaign
+    for _ in range(recycles):  # the fallen grains put back on top as in a campaign
         silo.sim.run(until=silo.sim.time + 0.05)
         silo.recycle()
     return silo.sim
@@ -142,8 +147,8 @@ def scenes(grains, only=SCENES):
     kinds = {"falling disks": "disk", "settled disk": "disk",
              "settled rounded square": square, "settled cow": "cow"}
     for name in only:
-        if name == "opened silo":
-            yield name, opened_silo()  # its own size: the main job's
+        if name in ("opened silo", "flowing silo"):  # their own size: the main job's
+            yield name, opened_silo(40 if name == "opened silo" else 5)
             continue
         sim = settle_scene(kinds[name], n=grains, threads=1)
         if name.startswith("settled"):
