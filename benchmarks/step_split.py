@@ -54,12 +54,10 @@ def _three_regions(a, steps):
 
 def _pair_args(sim):
     # Δt = 0: springs not advanced; the thread count of this call
-    # (the rows only, not summed per grain: the sums are part of the per-grain passes)
     consts = np.array([0.0, sim.max_overlap_fraction, 0.0, numba.get_num_threads(),
-                       1.0 if sim.disks_only_path() else 0.0, 0.0])
+                       1.0 if sim.disks_only_path() else 0.0])
     grains, shapes, walls, laws, lists, _, work, _, _ = sim._records()
-    return (int(sim._counts[0]), lists, grains, shapes, walls, laws, consts, work.pair_out,
-            work.g_sums)
+    return (int(sim._counts[0]), lists, grains, shapes, walls, laws, consts, work.pair_out)
 
 
 def _rebuild_args(sim):

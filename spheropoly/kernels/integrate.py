@@ -217,8 +217,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
     f_key, f_spring, old_key, old_spring = (lists.f_key, lists.f_spring, lists.old_key,
                                             lists.old_spring)
     counts, g_pstart, g_plist = lists.counts, lists.g_pstart, lists.g_plist
-    pair_out, g_flag, g_cross, g_sums = work.pair_out, work.g_flag, work.g_cross, work.g_sums
-    scatter = run.scatter
+    pair_out, g_flag, g_cross = work.pair_out, work.g_flag, work.g_cross
     exit_y, exit_enabled, exited = exits.y, exits.enabled, exits.exited
     ev_time, ev_grain, ev_vel, ev_count = exits.time, exits.grain, exits.vel, exits.count
     ledger, g_energy, diag = tally.ledger, tally.g_energy, tally.diag
@@ -234,12 +233,11 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
     # for the force kernel: Δt of the laws, max_overlap_fraction, and a slack added to every
     # pair's displacement budget — infinite turns the skip of far features off (a check) —,
     # the thread count, and whether every grain is a disk
-    consts = np.empty(6)
+    consts = np.empty(5)
     consts[1] = run.max_overlap_fraction
     consts[2] = 0.0 if run.skip_far else math.inf
     consts[3] = threads
     consts[4] = 1.0 if run.disks_only else 0.0
-    consts[5] = 1.0 if scatter else 0.0
     while (first and compute_only) or done < steps:
         # ---- 1. pre-force update -------------------------------------------------------
         # the rebuild decision and the exit count are reductions of this same loop: every
@@ -392,7 +390,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
         # forces of the current state without a step: Δt = 0 for the laws, so that tangential
         # springs are not advanced (ξ += v_t Δt) by a mere recomputation (refresh, first build)
         consts[0] = 0.0 if (first and compute_only) else dt
-        all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts, pair_out, g_sums)
+        all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts, pair_out)
         # ---- 4. accelerations and post-force update -------------------------------------
         flagged = 0
         stepping = not (first and compute_only)
@@ -400,11 +398,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
             g_flag[g] = 0
             if not active[g]:
                 continue
-            if scatter:  # summed by the pair loop, in the same order (pair_loop.scatter_rows)
-                fx, fy, tq = g_sums[g, 0], g_sums[g, 1], g_sums[g, 2]
-                worst, lost = g_sums[g, 3], g_sums[g, 4]
-            else:
-                fx, fy, tq, worst, lost = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)
+            fx, fy, tq, worst, lost = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)
             if stepping:
                 g_energy[g, 0] += lost
             ax = fx * inv_mass[g] + gx

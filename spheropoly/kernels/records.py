@@ -99,7 +99,6 @@ Work = namedtuple("Work", [
     "pair_out",  # float [P, 8] each pair's forces, torques, energies, overlap, contacts
     "g_flag",    # int8 [N] a grain's stop code in this step
     "g_cross",   # float [N] the fraction of the step at which a grain crossed the exit line
-    "g_sums",    # float [N, 5] per grain, its pairs' summed rows (serial calls, see Run.scatter)
 ])
 
 Exits = namedtuple("Exits", [
@@ -133,6 +132,4 @@ Run = namedtuple("Run", [
     "threads",      # the numba thread count of this call
     "disks_only",   # bool: every grain a disk (the pair loop's disk path)
     "gear_coef",    # float [6] Gear corrector coefficients
-    "scatter",      # bool: the pair loop adds each pair's row to its grains' Work.g_sums
-                    # as it goes (only on the serial kernels: one thread, pairs in order)
 ])

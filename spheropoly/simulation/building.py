@@ -234,7 +234,6 @@ class SceneBuilding(StartChecks, KernelArrays):
         self._g_flag = np.zeros(n, dtype=np.int8)
         self._g_disp = np.zeros(n)
         self._g_cross = np.zeros(n)
-        self._g_sums = np.zeros((n, 5))  # per grain, its pairs' rows summed (serial kernels)
         if not hasattr(self, "_ev_time"):
             self._alloc_events(max(64, n))
         self._gear = np.zeros((n, 6, 3))

@@ -56,8 +56,7 @@ class Stepping:
             max_overlap_fraction=self.max_overlap_fraction, skip_far=self.skip_far_features,
             threads=1 if serial else numba.get_num_threads(),
             disks_only=self.disks_only_path(),
-            gear_coef=K.GEAR_COEF_DAMPED if self.model.velocity_dependent else K.GEAR_COEF,
-            scatter=serial)
+            gear_coef=K.GEAR_COEF_DAMPED if self.model.velocity_dependent else K.GEAR_COEF)
         return (KS.advance if serial else K.advance)(run, *self._records())
 
     def _records(self):
@@ -85,8 +84,7 @@ class Stepping:
             old_key=self._old_key, old_spring=self._old_spring, counts=self._counts,
             g_pstart=self._g_pstart, g_plist=self._g_plist, scratch=self._scratch,
             g_count=self._g_count)
-        work = R.Work(pair_out=self._pair_out, g_flag=self._g_flag, g_cross=self._g_cross,
-                      g_sums=self._g_sums)
+        work = R.Work(pair_out=self._pair_out, g_flag=self._g_flag, g_cross=self._g_cross)
         exits = R.Exits(y=self._exit if self._exit is not None else -np.inf,
                         enabled=self._exit is not None, exited=self._exited,
                         time=self._ev_time, grain=self._ev_grain, vel=self._ev_vel,
