@@ -26,7 +26,7 @@ import numba as nb
 import numpy as np
 
 from .contact import KIND_GRAIN, KIND_WALL
-from .options import HOT
+from .options import INNER
 
 OK = 0
 OVERFLOW_PAIRS = 1
@@ -83,7 +83,7 @@ def _owner_point(side, kind, j, v, owner_off, wv, wall_a, wall_b):
     return wv[owner_off + v, 0], wv[owner_off + v, 1]
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _add_features(i, j, jkey, kind, side, owner_off, owner_n, owner_r, other_off, other_n, other_r,
                   other_x, other_y, other_reach, owner_x, owner_y, owner_reach, wv, wall_a,
                   wall_b, skin, f_side, f_v, f_e, f_key, f_gap, nf, cap, vbuf, ebuf, other_s,
@@ -256,7 +256,7 @@ def _segments_meet_box(a, b, lo, hi):
     return ok & (t0 <= t1)
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvoff, wv, s_cnt,
                  s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
                  cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,

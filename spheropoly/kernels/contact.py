@@ -34,7 +34,7 @@ import math
 import numba as nb
 
 from .laws import dissipated_energy, normal_force_damped, stored_energy, tangential_force
-from .options import HOT
+from .options import INNER
 
 KIND_GRAIN = 0
 KIND_WALL = 1
@@ -42,7 +42,7 @@ KIND_WALL = 1
 CORE_CROSSING = 1e300
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _faces_from_start(vx, vy, qx, qy, px, py):
     """1 if P projects beyond V onto the core edge V → Q that starts at vertex V, else 0.
 
@@ -52,14 +52,14 @@ def _faces_from_start(vx, vy, qx, qy, px, py):
     return 1 if (px - vx) * (qx - vx) + (py - vy) * (qy - vy) > 0.0 else 0
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _faces_from_end(ax, ay, vx, vy, inv_len2, px, py):
     """1 if P projects before V onto the core edge A → V that ends at vertex V, else 0: the
     interior test's own t = ((P − A)·(V − A))/|V − A|² < 1, computed as it computes it."""
     return 1 if ((px - ax) * (vx - ax) + (py - ay) * (vy - ay)) * inv_len2 < 1.0 else 0
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _open_edges(wv, off, n, eoff, e_inv2, v, px, py, wx, wy):
     """How many core edges at vertex v (point P) of a grain face W: W's projection on them is
     not P (0, 1 or 2: a disk has no edge, a pill one — vertex 0 → 1 —, a polygon two) [-]."""
@@ -76,7 +76,7 @@ def _open_edges(wv, off, n, eoff, e_inv2, v, px, py, wx, wy):
                               wx, wy))
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _segments_cross(ax, ay, bx, by, cx, cy, dx, dy):
     """True if the segments AB and CD cross properly (each separates the other's ends)."""
     d1 = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
@@ -86,7 +86,7 @@ def _segments_cross(ax, ay, bx, by, cx, cy, dx, dy):
     return d1 * d2 < 0.0 and d3 * d4 < 0.0
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _inside_core(wv, off, n, px, py):
     """True if P lies inside the core polygon (n ≥ 3 vertices from ``off``): crossing number.
     Called only when P is on the inner side of an edge it touches (rare), so O(n) is fine."""
@@ -104,7 +104,7 @@ def _inside_core(wv, off, n, px, py):
     return inside
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _owner_edge_crosses(wv, off, n, v, px, py, ax, ay, bx, by):
     """True if a core edge of a grain at its vertex v (point P) crosses the segment AB."""
     if n == 1:
@@ -118,7 +118,7 @@ def _owner_edge_crosses(wv, off, n, v, px, py, ax, ay, bx, by):
             or _segments_cross(px, py, wv[prv, 0], wv[prv, 1], ax, ay, bx, by))
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _edge_projection(wv, off, n, e, inv_len2, px, py):
     """Core edge e of a body (its vertices from ``off`` in ``wv``, ``n`` of them): A, B,
     E = B − A, and the parameter t of P's projection on the edge's line, unclamped
@@ -134,7 +134,7 @@ def _edge_projection(wv, off, n, e, inv_len2, px, py):
     return ax, ay, bx, by, ex, ey, ((px - ax) * ex + (py - ay) * ey) * inv_len2
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _normal_pair(px, py, wx, wy, dist, delta, r_w, xo, yo, vxo, vyo, wo, xt, yt, vxt, vyt,
                  wt, gamma, normal_id, law, dt):
     """Normal force (no friction) of a vertex–vertex overlap between P (owner) and W.
@@ -154,7 +154,7 @@ def _normal_pair(px, py, wx, wy, dist, delta, r_w, xo, yo, vxo, vyo, wo, xt, yt,
     return fn * nx, fn * ny, rx, ry, lost, 0.5 * law[0] * delta * delta
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vyt, wt,
              gamma, spring, normal_id, tangential_id, law, dt):
     """Force of one overlapping vertex–feature pair.
@@ -195,7 +195,7 @@ def _contact(px, py, qx, qy, r_own, r_oth, xo, yo, vxo, vyo, wo, xt, yt, vxt, vy
     return fx, fy, rx, ry, spring, lost, energy, delta
 
 
-@nb.njit(inline="always", **HOT)
+@nb.njit(inline="always", **INNER)
 def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, ri, rj, law, gamma, normal_id,
                tangential_id, dt, max_overlap_fraction, out):
     """Disk–disk pair ``p`` (one centre–centre feature ``f``, damping coefficient ``gamma``
@@ -252,7 +252,7 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, ri, rj, law, gamma, normal_i
     out[p, 7] = 1.0
 
 
-@nb.njit(**HOT)
+@nb.njit(**INNER)
 def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
     """Sum the contact forces of each pair p of ``p0`` … ``p1`` − 1 into ``out[p]``.
 
@@ -297,14 +297,12 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
         i = pair_i[p]
         j = pair_j[p]
         kind = pair_kind[p]
-        if kind == KIND_GRAIN and disks_only:
+        # one call site of the inlined disk routine: each copy of it (with its laws) costs
+        # seconds of a cold compile; g_rad[i] is s_rad[shape_of[i]], the same number
+        if kind == KIND_GRAIN and (disks_only or (s_cnt[shape_of[i]] == 1
+                                                  and s_cnt[shape_of[j]] == 1)):
             _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, g_rad[i], g_rad[j], law_gg,
                        pair_gamma[p], normal_id, tangential_id, dt, max_overlap_fraction, out)
-            continue
-        if kind == KIND_GRAIN and s_cnt[shape_of[i]] == 1 and s_cnt[shape_of[j]] == 1:
-            _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, s_rad[shape_of[i]],
-                       s_rad[shape_of[j]], law_gg, pair_gamma[p], normal_id, tangential_id, dt,
-                       max_overlap_fraction, out)
             continue
         # a pair whose listed features are all still apart (most pairs of a settled pile that are
         # not in contact) leaves before its bodies are loaded

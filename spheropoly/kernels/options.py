@@ -13,6 +13,15 @@
   the division needs no check and no exception path.
 
 (``_nrt`` is numba's own switch for its runtime; numba's test suite uses it the same way.)
+
+``INNER`` = ``HOT`` for functions that only other kernels call (the pair loop's body, the
+list build's helpers, the contact geometry): no CPython wrapper. numba writes one for every
+function, unboxing each argument from a Python object; for a function handed the records of
+kernels/records.py that is some 50 arrays' worth of unboxing code, compiled on a cold first
+call and never run (the cold-compile breakdown is in benchmarks/sittings/2026-12-22-amd-3/).
+Such a function can not be called from Python; the kernels that are (``advance``, ``rebuild``,
+``all_pair_forces``, ``pair_damping``, the laws) keep ``HOT`` or their own options.
 """
 
 HOT = {"cache": True, "_nrt": False, "error_model": "numpy"}
+INNER = dict(HOT, no_cpython_wrapper=True)

@@ -24,9 +24,10 @@ from . import broadphase, integrate, pair_loop
 __all__ = ["advance", "rebuild", "all_pair_forces"]
 
 
-def _twin(kernel, name, **callees):
+def _twin(kernel, name, inner=False, **callees):
     """``kernel``'s Python function compiled without ``parallel``, named ``name``, with the
-    globals in ``callees`` swapped (a callee's twin for the callee)."""
+    globals in ``callees`` swapped (a callee's twin for the callee); ``inner``: called only
+    from the twin of ``advance``, so without a CPython wrapper (kernels/options.py, INNER)."""
     py = kernel.py_func
     scope = dict(py.__globals__)
     scope.update(callees)
@@ -38,10 +39,12 @@ def _twin(kernel, name, **callees):
     func.__doc__ = py.__doc__
     options = {k: v for k, v in kernel.targetoptions.items()
                if k not in ("parallel", "nopython")}
+    if inner:
+        options["no_cpython_wrapper"] = True
     return nb.njit(cache=True, **options)(func)
 
 
-rebuild = _twin(broadphase.rebuild, "rebuild_serial")
-all_pair_forces = _twin(pair_loop.all_pair_forces, "all_pair_forces_serial")
+rebuild = _twin(broadphase.rebuild, "rebuild_serial", inner=True)
+all_pair_forces = _twin(pair_loop.all_pair_forces, "all_pair_forces_serial", inner=True)
 advance = _twin(integrate.advance, "advance_serial", rebuild=rebuild,
                 all_pair_forces=all_pair_forces)
