@@ -98,7 +98,9 @@ def main(argv=None):
             parent = _package_copy(versions[v], label, scratch)
             sys.path.insert(0, str(parent))
             bench = importlib.import_module(label + ".bench")
-            bench.settle_scene(args.shape, n=200).run(steps=20)  # compile or load: not timed
+            # compile or load, not timed: at the timed size, since the size picks the
+            # kernels (below simulation.reading.SERIAL_BELOW grains the serial twins)
+            bench.settle_scene(args.shape, n=args.grains).run(steps=20)
             sims.append(bench.settle_scene(args.shape, n=args.grains))
         if args.same_dt:  # versions whose Δt = auto differs: compare the kernels at one Δt
             dt = sims[0].ensure_built().dt
