@@ -233,7 +233,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
     # for the force kernel: Δt of the laws, max_overlap_fraction, and a slack added to every
     # pair's displacement budget — infinite turns the skip of far features off (a check) —,
     # the thread count, and whether every grain is a disk
-    consts = np.empty(5)
+    consts = work.consts
     consts[1] = run.max_overlap_fraction
     consts[2] = 0.0 if run.skip_far else math.inf
     consts[3] = threads

@@ -99,6 +99,8 @@ Work = namedtuple("Work", [
     "pair_out",  # float [P, 8] each pair's forces, torques, energies, overlap, contacts
     "g_flag",    # int8 [N] a grain's stop code in this step
     "g_cross",   # float [N] the fraction of the step at which a grain crossed the exit line
+    "consts",    # float [5] the force kernel's constants, written by advance at each call
+                 # (given, not allocated there: the serial twins run without numba's runtime)
 ])
 
 Exits = namedtuple("Exits", [

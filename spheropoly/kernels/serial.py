@@ -39,6 +39,9 @@ def _twin(kernel, name, inner=False, **callees):
     func.__doc__ = py.__doc__
     options = {k: v for k, v in kernel.targetoptions.items()
                if k not in ("parallel", "nopython")}
+    # no reference counting: nothing in the twins allocates, and with numba's runtime on,
+    # every array handed to an inlined helper is counted up and down per grain
+    options["_nrt"] = False
     if inner:
         options["no_cpython_wrapper"] = True
     return nb.njit(cache=True, **options)(func)
