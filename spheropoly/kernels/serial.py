@@ -40,7 +40,9 @@ def _twin(kernel, name, inner=False, **callees):
     options = {k: v for k, v in kernel.targetoptions.items()
                if k not in ("parallel", "nopython")}
     # no reference counting: nothing in the twins allocates, and with numba's runtime on,
-    # every array handed to an inlined helper is counted up and down per grain
+    # every array of the records handed from one kernel to another is counted up and down
+    # at each call (a fixed cost per step; an inlined helper given arrays in a loop over
+    # grains pays it per grain)
     options["_nrt"] = False
     if inner:
         options["no_cpython_wrapper"] = True
