@@ -32,12 +32,12 @@ def _kinetic(sim):
 
 # ---- thin sweep radius against a wall of radius 0 ----------------------------------------
 
-def _square_stack(kn):
+def _square_stack(kn, threads="auto"):
     square = sp.shapes.regular_polygon(4, 0.5, 1e-4)  # turned by 45°: sides horizontal
     side = math.sqrt(0.5)
     model = sp.ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=kn,
                             restitution=0.5, mu=0.5)
-    sim = sp.Simulation(model=model, gravity=(0.0, -9.81))
+    sim = sp.Simulation(model=model, gravity=(0.0, -9.81), threads=threads)
     sim.add_wall((-3.0, 0.0), (3.0, 0.0))
     for k in range(5):
         sim.add_grain(square, (0.0, 1e-4 + side / 2 + k * (side + 2e-4)), angle=math.pi / 4)
@@ -67,6 +67,27 @@ def test_stack_of_thin_squares_too_soft_stops_at_the_crossing():
         sim.run(until=1.0)
     bottom = float(kernel(sim).wv[:4, 1].min())
     assert -abs(sim.velocities[0, 1]) * sim.dt * 1.01 < bottom < 0.0
+
+
+def test_a_stop_leaves_the_state_of_its_step_on_both_kernels():
+    # The parallel kernel finishes a step and starts the next in one pass over the grains
+    # (kernels/integrate.py): a step that flags a grain must not be followed by the start of
+    # the next. The crossing stop above, on the serial twins and on the parallel kernels
+    # (two threads), must come at the same step and leave the same state, to the bit.
+    stops = []
+    for twins in (True, False):
+        sim = _square_stack(1e4, threads=1 if twins else 2)
+        sim.serial_twins = twins
+        assert sim.serial_kernels() is twins
+        with pytest.raises(SimulationError, match=r"core of grain 0 crossed wall 0"):
+            sim.run(until=1.0)
+        bottom = float(kernel(sim).wv[:4, 1].min())  # just crossed: within one step's travel
+        assert -abs(sim.velocities[0, 1]) * sim.dt * 1.01 < bottom < 0.0
+        stops.append((sim.step_count, sim.positions.copy(), sim.velocities.copy(),
+                      sim.angles.copy(), kernel(sim).wv[:20].copy()))
+    assert stops[0][0] == stops[1][0] > 0
+    for serial, parallel in zip(stops[0][1:], stops[1][1:]):
+        np.testing.assert_array_equal(serial, parallel)
 
 
 def test_fast_grain_into_a_sharp_wall_stops_instead_of_passing():

@@ -254,7 +254,9 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, ri, rj, law, gamma, normal_i
 
 @nb.njit(**INNER)
 def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
-    """Sum the contact forces of each pair p of ``p0`` … ``p1`` − 1 into ``out[p]``.
+    """Sum the contact forces of each pair p of ``p0`` … ``p1`` − 1 into ``out[p]``;
+    returns the largest overlap ratio ``out[p, 6]`` among them [-] (above 1: a grain of the
+    block will be flagged, see kernels.integrate.advance).
 
     The arguments are the named tuples of kernels/records.py; below, the fields by their
     local names. ``pair_gamma[p]``: the pair's damping coefficient [force·time/length]
@@ -293,6 +295,7 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
     dt = consts[0]
     max_overlap_fraction = consts[1]
     disks_only = consts[4] > 0.0  # every grain a disk: no shape to look up (see below)
+    deepest = 0.0  # the largest overlap ratio out[p, 6] of the block (returned)
     for p in range(p0, p1):
         i = pair_i[p]
         j = pair_j[p]
@@ -303,6 +306,7 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
                                                   and s_cnt[shape_of[j]] == 1)):
             _disk_pair(p, i, j, f_start[p], f_spring, pos, vel, omg, g_rad[i], g_rad[j], law_gg,
                        pair_gamma[p], normal_id, tangential_id, dt, max_overlap_fraction, out)
+            deepest = max(deepest, out[p, 6])
             continue
         # a pair whose listed features are all still apart (most pairs of a settled pile that are
         # not in contact) leaves before its bodies are loaded
@@ -564,3 +568,5 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
             worst = worst / allowed if allowed > 0.0 else math.inf
         out[p, 6] = worst
         out[p, 7] = active
+        deepest = max(deepest, worst)
+    return deepest

@@ -16,6 +16,14 @@ One step, in order:
      the thread count; the elastic share is summed the same way when asked for,
      :func:`elastic_shares`).
 
+Steps 4 and 1 of consecutive steps are one loop over grains (:func:`_finish_step`, then
+:func:`_start_step`): in the parallel kernel one parallel region instead of two, so a step
+has two (the pair loop and this one), each a thread wake-up and join. The next step is not
+started when the pair loop saw an overlap beyond its allowed depth (a grain will be flagged:
+the call stops with the state of the flagged step). The serial twin (kernels/serial.py) runs
+the two as plain loops, one after the other (``FUSED_PASS = False``): on one thread there
+is no region to save, and the larger fused body was slower.
+
 Integrators (2D: x, y and one angle per grain):
   VERLET  velocity Verlet (kick–drift–kick), 2nd order, symplectic for conservative forces;
           velocity-dependent forces see v(t+Δt) ≈ v(t) + a(t)Δt, so they stay 2nd order.
@@ -48,6 +56,10 @@ OVERLAP = 2
 LIST_OVERFLOW = 3
 OUT_OF_DOMAIN = 4
 EVENT_OVERFLOW = 5
+
+# the per-grain passes fused into one parallel region (kernels/serial.py's twin of advance
+# compiles with False: two plain loops)
+FUSED_PASS = True
 
 GEAR_COEF = np.array([3.0 / 16.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
 GEAR_COEF_DAMPED = np.array([3.0 / 20.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
@@ -158,6 +170,124 @@ def _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out):
     return fx, fy, tq, worst, lost
 
 
+@nb.njit(cache=True, inline="always")
+def _finish_step(g, compute_only, integrator, rotate, dt, gx, gy, gear_coef, pos, ang, vel,
+                 omg, acc, alp, inv_mass, inv_inertia, gear, g_pstart, g_plist, pair_kind,
+                 pair_out, g_energy):
+    """Grain g's post-force update: its pairs' rows summed (:func:`_sum_pairs`), its share of
+    their dissipated energy into the ledger, the acceleration [length/time²], and the
+    integrator's second half (Verlet: half kick; Gear: correct); with ``compute_only`` the
+    accelerations only. Returns the grain's flag: 0, NONFINITE or OVERLAP."""
+    half = 0.5 * dt
+    fx, fy, tq, worst, lost = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)
+    if not compute_only:
+        g_energy[g, 0] += lost
+    ax = fx * inv_mass[g] + gx
+    ay = fy * inv_mass[g] + gy
+    al = tq * inv_inertia[g] if rotate else 0.0
+    if compute_only:
+        acc[g, 0] = ax
+        acc[g, 1] = ay
+        alp[g] = al
+    elif integrator == VERLET:
+        # undo the prediction's half kick with the old acceleration, kick with the new
+        vel[g, 0] += half * (ax - acc[g, 0])
+        vel[g, 1] += half * (ay - acc[g, 1])
+        omg[g] += half * (al - alp[g])
+        acc[g, 0] = ax
+        acc[g, 1] = ay
+        alp[g] = al
+    elif integrator == EULER:
+        acc[g, 0] = ax
+        acc[g, 1] = ay
+        alp[g] = al
+    else:  # GEAR5 corrector
+        a_now = (ax, ay, al)
+        for c in range(3 if rotate else 2):
+            corr = a_now[c] * half * dt - gear[g, 2, c]
+            for k in range(6):
+                gear[g, k, c] += gear_coef[k] * corr
+        acc[g, 0] = ax
+        acc[g, 1] = ay
+        alp[g] = al
+        pos[g, 0] = gear[g, 0, 0]
+        pos[g, 1] = gear[g, 0, 1]
+        vel[g, 0] = gear[g, 1, 0] / dt
+        vel[g, 1] = gear[g, 1, 1] / dt
+        if rotate:
+            ang[g] = gear[g, 0, 2]
+            omg[g] = gear[g, 1, 2] / dt
+    ok = (math.isfinite(pos[g, 0]) and math.isfinite(pos[g, 1])
+          and math.isfinite(vel[g, 0]) and math.isfinite(vel[g, 1])
+          and math.isfinite(ang[g]) and math.isfinite(omg[g]) and math.isfinite(ax)
+          and math.isfinite(ay))
+    if not ok:
+        return NONFINITE
+    if worst > 1.0:
+        return OVERLAP
+    return 0
+
+
+@nb.njit(cache=True, inline="always")
+def _start_step(g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear,
+                shape_of, gvoff, sv, s_off, s_cnt, s_rad, s_bound, wv, pos_ref, ang_ref,
+                g_disp, g_skin, exit_enabled, exit_y, exited, g_cross):
+    """Grain g's pre-force update (Verlet: half kick + drift; Euler: kick + drift; Gear:
+    predict), its world vertices, its largest displacement since the last list build, and
+    the crossing of the exit line (the fraction of the step at which it crossed, into
+    ``g_cross[g]``). Returns its slack h_g − displacement [length] and whether it crossed."""
+    half = 0.5 * dt
+    y_old = pos[g, 1]
+    if integrator == VERLET:
+        vel[g, 0] += half * acc[g, 0]
+        vel[g, 1] += half * acc[g, 1]
+        pos[g, 0] += dt * vel[g, 0]
+        pos[g, 1] += dt * vel[g, 1]
+        # forces see v(t+Δt) predicted to O(Δt²), not the half-step velocity: keeps
+        # velocity-dependent laws (dashpot, friction) second order
+        vel[g, 0] += half * acc[g, 0]
+        vel[g, 1] += half * acc[g, 1]
+        if rotate:
+            omg[g] += half * alp[g]
+            ang[g] += dt * omg[g]
+            omg[g] += half * alp[g]
+    elif integrator == EULER:
+        vel[g, 0] += dt * acc[g, 0]
+        vel[g, 1] += dt * acc[g, 1]
+        pos[g, 0] += dt * vel[g, 0]
+        pos[g, 1] += dt * vel[g, 1]
+        if rotate:
+            omg[g] += dt * alp[g]
+            ang[g] += dt * omg[g]
+    else:  # GEAR5 predictor (Pascal triangle on scaled derivatives)
+        for c in range(3):
+            for k in range(5):
+                for m in range(4, k - 1, -1):
+                    gear[g, m, c] += gear[g, m + 1, c]
+        pos[g, 0] = gear[g, 0, 0]
+        pos[g, 1] = gear[g, 0, 1]
+        vel[g, 0] = gear[g, 1, 0] / dt
+        vel[g, 1] = gear[g, 1, 1] / dt
+        if rotate:
+            ang[g] = gear[g, 0, 2]
+            omg[g] = gear[g, 1, 2] / dt
+    s = shape_of[g]
+    # a disk's one world vertex is its centre: the force kernel reads the centre, and the
+    # list build copies it (writing it here cost a third of this loop)
+    if s_cnt[s] > 1:
+        _world_vertices(g, pos, ang, g_rot, False, shape_of, gvoff, sv, s_off, s_cnt, wv)
+    # the largest displacement of any point of the grain since the last build (kept as a
+    # running maximum: the force kernel's skip of far features needs a bound that never
+    # shrinks between builds)
+    disp = (math.sqrt((pos[g, 0] - pos_ref[g, 0]) ** 2 + (pos[g, 1] - pos_ref[g, 1]) ** 2)
+            + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
+    g_disp[g] = max(g_disp[g], disp)
+    crossed = exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y
+    if crossed:
+        g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
+    return g_skin[g] - g_disp[g], crossed
+
+
 @nb.njit(cache=True)
 def elastic_shares(active, g_pstart, g_plist, pair_kind, pair_out, g_energy):
     """Each grain's share of the elastic energy of its listed pairs now, into
@@ -224,7 +354,6 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
     n = pos.shape[0]
     gx = gravity[0]
     gy = gravity[1]
-    half = 0.5 * dt
     compute_only = mode == 1
     resume = mode == 2
     steps = 0 if compute_only else n_steps
@@ -238,82 +367,117 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
     consts[2] = 0.0 if run.skip_far else math.inf
     consts[3] = threads
     consts[4] = 1.0 if run.disks_only else 0.0
-    while (first and compute_only) or done < steps:
-        # ---- 1. pre-force update -------------------------------------------------------
-        # the rebuild decision and the exit count are reductions of this same loop: every
-        # parallel region costs a thread wake-up (~2.5 µs), a sizeable share of a disk step
+    # the per-grain pass finishes the step whose forces were just computed (post) and starts
+    # the next (pre) in one parallel region: each region costs a thread wake-up and join
+    # (~2 µs on this host's two cores), a sizeable share of a small or free-falling step.
+    # The first pass of a call only starts a step; compute-only and resumed calls start
+    # mid-step, after the pre-force update.
+    post = False
+    pre = steps > 0 and not (compute_only or resume)
+    while True:
+        # ---- 4 and 1. post-force update of step `done`, pre-force update of the next ------
+        # the rebuild decision and the exit count are reductions of this same loop
         moved = 0  # grains beyond their half-skin
         beyond = 0  # grains beyond their whole skin (the gap to a wall)
         low = math.inf  # the smallest slack h_i − displacement_i
         crossings = 0
-        if not (first and (compute_only or resume)):
+        flagged = 0
+        if FUSED_PASS and (post or pre):
+            # one parallel region: each grain finished, then started
             for g in nb.prange(n):
-                g_cross[g] = -1.0
+                if post:
+                    g_flag[g] = 0
+                if pre:
+                    g_cross[g] = -1.0
                 if not active[g]:
-                    g_disp[g] = 0.0
+                    if pre:
+                        g_disp[g] = 0.0
                     continue
-                y_old = pos[g, 1]
-                if integrator == VERLET:
-                    vel[g, 0] += half * acc[g, 0]
-                    vel[g, 1] += half * acc[g, 1]
-                    pos[g, 0] += dt * vel[g, 0]
-                    pos[g, 1] += dt * vel[g, 1]
-                    # forces see v(t+Δt) predicted to O(Δt²), not the half-step velocity:
-                    # keeps velocity-dependent laws (dashpot, friction) second order
-                    vel[g, 0] += half * acc[g, 0]
-                    vel[g, 1] += half * acc[g, 1]
-                    if rotate:
-                        omg[g] += half * alp[g]
-                        ang[g] += dt * omg[g]
-                        omg[g] += half * alp[g]
-                elif integrator == EULER:
-                    vel[g, 0] += dt * acc[g, 0]
-                    vel[g, 1] += dt * acc[g, 1]
-                    pos[g, 0] += dt * vel[g, 0]
-                    pos[g, 1] += dt * vel[g, 1]
-                    if rotate:
-                        omg[g] += dt * alp[g]
-                        ang[g] += dt * omg[g]
-                else:  # GEAR5 predictor (Pascal triangle on scaled derivatives)
-                    for c in range(3):
-                        for k in range(5):
-                            for m in range(4, k - 1, -1):
-                                gear[g, m, c] += gear[g, m + 1, c]
-                    pos[g, 0] = gear[g, 0, 0]
-                    pos[g, 1] = gear[g, 0, 1]
-                    vel[g, 0] = gear[g, 1, 0] / dt
-                    vel[g, 1] = gear[g, 1, 1] / dt
-                    if rotate:
-                        ang[g] = gear[g, 0, 2]
-                        omg[g] = gear[g, 1, 2] / dt
-                s = shape_of[g]
-                # a disk's one world vertex is its centre: the force kernel reads the centre,
-                # and the list build copies it (writing it here cost a third of this loop)
-                if s_cnt[s] > 1:
-                    _world_vertices(g, pos, ang, g_rot, False, shape_of, gvoff, sv, s_off, s_cnt,
-                                    wv)
-                # the largest displacement of any point of the grain since the last build
-                # (kept as a running maximum: the force kernel's skip of far features needs a
-                # bound that never shrinks between builds)
-                disp = (math.sqrt((pos[g, 0] - pos_ref[g, 0]) ** 2
-                                  + (pos[g, 1] - pos_ref[g, 1]) ** 2)
-                        + abs(ang[g] - ang_ref[g]) * (s_bound[s] - s_rad[s]))
-                g_disp[g] = max(g_disp[g], disp)
-                slack = g_skin[g] - g_disp[g]
-                if slack < 0.0:
-                    moved += 1
-                    if slack < -g_skin[g]:
-                        beyond += 1
-                low = min(low, slack)
-                if exit_enabled and exited[g] == 0 and y_old >= exit_y and pos[g, 1] < exit_y:
-                    g_cross[g] = (y_old - exit_y) / (y_old - pos[g, 1])
-                    crossings += 1
-        elif first and resume:  # an event overflow interrupted the step: its crossings wait
-            for g in range(n):
-                if g_cross[g] >= 0.0:
-                    crossings += 1
+                if post:
+                    flag = _finish_step(g, compute_only, integrator, rotate, dt, gx, gy,
+                                        gear_coef, pos, ang, vel, omg, acc, alp, inv_mass,
+                                        inv_inertia, gear, g_pstart, g_plist, pair_kind,
+                                        pair_out, g_energy)
+                    if flag != 0:
+                        g_flag[g] = flag
+                        flagged += 1
+                # (a grain flagged as non-finite is started too: the call stops below,
+                # before any force sees the new state)
+                if pre:
+                    slack, crossed = _start_step(
+                        g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear,
+                        shape_of, gvoff, sv, s_off, s_cnt, s_rad, s_bound, wv, pos_ref,
+                        ang_ref, g_disp, g_skin, exit_enabled, exit_y, exited, g_cross)
+                    if slack < 0.0:
+                        moved += 1
+                        if slack < -g_skin[g]:
+                            beyond += 1
+                    low = min(low, slack)
+                    if crossed:
+                        crossings += 1
+        elif not FUSED_PASS:
+            # two plain loops (the serial twin: no region to save; the fused loop's larger
+            # body ran 10–15 % slower on one thread)
+            if post:
+                for g in range(n):
+                    g_flag[g] = 0
+                    if active[g]:
+                        flag = _finish_step(g, compute_only, integrator, rotate, dt, gx, gy,
+                                            gear_coef, pos, ang, vel, omg, acc, alp, inv_mass,
+                                            inv_inertia, gear, g_pstart, g_plist, pair_kind,
+                                            pair_out, g_energy)
+                        if flag != 0:
+                            g_flag[g] = flag
+                            flagged += 1
+            if pre:
+                for g in range(n):
+                    g_cross[g] = -1.0
+                    if not active[g]:
+                        g_disp[g] = 0.0
+                        continue
+                    slack, crossed = _start_step(
+                        g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear,
+                        shape_of, gvoff, sv, s_off, s_cnt, s_rad, s_bound, wv, pos_ref,
+                        ang_ref, g_disp, g_skin, exit_enabled, exit_y, exited, g_cross)
+                    if slack < 0.0:
+                        moved += 1
+                        if slack < -g_skin[g]:
+                            beyond += 1
+                    low = min(low, slack)
+                    if crossed:
+                        crossings += 1
+        # ---- 5. stop on trouble found by the post-force checks of step `done` -------------
+        for g in range(n if flagged > 0 else 0):
+            if g_flag[g] != 0:
+                diag[0] = g
+                diag[3] = done
+                code = g_flag[g]
+                if code == OVERLAP:
+                    ledger[2] = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)[3]
+                    # the partner with the deepest overlap, for the message
+                    best = 0.0
+                    for k in range(g_pstart[g], g_pstart[g + 1]):
+                        e = g_plist[k]
+                        p = e if e >= 0 else -e - 1
+                        if pair_out[p, 6] > best:
+                            best = pair_out[p, 6]
+                            other = pair_j[p] if e >= 0 else pair_i[p]
+                            diag[1] = other
+                            diag[2] = pair_kind[p]
+                return done, code
+        if post:
+            if compute_only:
+                return 0, RUNNING
+            done += 1
+            first = False
+        if done >= steps and not (first and (compute_only or resume)):
+            return done, RUNNING
         if not (first and compute_only):
             # ---- 2. events, rebuild decision (also when resuming an interrupted step) -----
+            if first and resume:  # an event overflow interrupted the step: its crossings wait
+                for g in range(n):
+                    if g_cross[g] >= 0.0:
+                        crossings += 1
             if crossings > 0:
                 if ev_count[0] + crossings > ev_time.shape[0]:
                     diag[3] = done
@@ -390,86 +554,16 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
         # forces of the current state without a step: Δt = 0 for the laws, so that tangential
         # springs are not advanced (ξ += v_t Δt) by a mere recomputation (refresh, first build)
         consts[0] = 0.0 if (first and compute_only) else dt
-        all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts, pair_out)
-        # ---- 4. accelerations and post-force update -------------------------------------
-        flagged = 0
-        stepping = not (first and compute_only)
-        for g in nb.prange(n):
-            g_flag[g] = 0
-            if not active[g]:
-                continue
-            fx, fy, tq, worst, lost = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)
-            if stepping:
-                g_energy[g, 0] += lost
-            ax = fx * inv_mass[g] + gx
-            ay = fy * inv_mass[g] + gy
-            al = tq * inv_inertia[g] if rotate else 0.0
-            if first and compute_only:
-                acc[g, 0] = ax
-                acc[g, 1] = ay
-                alp[g] = al
-            elif integrator == VERLET:
-                # undo the prediction's half kick with the old acceleration, kick with the new
-                vel[g, 0] += half * (ax - acc[g, 0])
-                vel[g, 1] += half * (ay - acc[g, 1])
-                omg[g] += half * (al - alp[g])
-                acc[g, 0] = ax
-                acc[g, 1] = ay
-                alp[g] = al
-            elif integrator == EULER:
-                acc[g, 0] = ax
-                acc[g, 1] = ay
-                alp[g] = al
-            else:  # GEAR5 corrector
-                a_now = (ax, ay, al)
-                for c in range(3 if rotate else 2):
-                    corr = a_now[c] * half * dt - gear[g, 2, c]
-                    for k in range(6):
-                        gear[g, k, c] += gear_coef[k] * corr
-                acc[g, 0] = ax
-                acc[g, 1] = ay
-                alp[g] = al
-                pos[g, 0] = gear[g, 0, 0]
-                pos[g, 1] = gear[g, 0, 1]
-                vel[g, 0] = gear[g, 1, 0] / dt
-                vel[g, 1] = gear[g, 1, 1] / dt
-                if rotate:
-                    ang[g] = gear[g, 0, 2]
-                    omg[g] = gear[g, 1, 2] / dt
-            ok = (math.isfinite(pos[g, 0]) and math.isfinite(pos[g, 1])
-                  and math.isfinite(vel[g, 0]) and math.isfinite(vel[g, 1])
-                  and math.isfinite(ang[g]) and math.isfinite(omg[g]) and math.isfinite(ax)
-                  and math.isfinite(ay))
-            if not ok:
-                g_flag[g] = NONFINITE
-                flagged += 1
-            elif worst > 1.0:
-                g_flag[g] = OVERLAP
-                flagged += 1
-        # ---- 5. stop on trouble; energy ledger ------------------------------------------
-        for g in range(n if flagged > 0 else 0):
-            if g_flag[g] != 0:
-                diag[0] = g
-                diag[3] = done
-                code = g_flag[g]
-                if code == OVERLAP:
-                    ledger[2] = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)[3]
-                    # the partner with the deepest overlap, for the message
-                    best = 0.0
-                    for k in range(g_pstart[g], g_pstart[g + 1]):
-                        e = g_plist[k]
-                        p = e if e >= 0 else -e - 1
-                        if pair_out[p, 6] > best:
-                            best = pair_out[p, 6]
-                            other = pair_j[p] if e >= 0 else pair_i[p]
-                            diag[1] = other
-                            diag[2] = pair_kind[p]
-                return done, code
-        if first and compute_only:
-            return 0, RUNNING
-        first = False
-        done += 1
-    return done, RUNNING
+        deepest = all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts,
+                                  pair_out)
+        # the next pass finishes this step and, if another follows in this call, starts it
+        # — unless a pair overlaps beyond its allowed depth: then a grain will be flagged,
+        # and the call must stop with the state of this step, not a start of the next
+        # (a non-finite state is flagged too, but may come with finite overlaps: that stop
+        # leaves the other grains started on the next step; the state is lost anyway)
+        post = True
+        pre = done + 1 < steps and deepest <= 1.0
+    return done, RUNNING  # (not reached: the loop returns)
 
 
 @nb.njit(cache=True)

@@ -46,7 +46,8 @@ BLOCKS_PER_THREAD = 4
 def all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts, out):
     """:func:`pair_forces` of pairs 0 … ``n_pairs`` − 1, in parallel blocks (each pair
     into its own row of ``out``: no atomics, the same result for any thread count and block).
-    The records are kernels/records.py's.
+    The records are kernels/records.py's. Returns the largest overlap ratio ``out[p, 6]``
+    of all pairs [-] (a max, the same for any block order).
 
     Blocks, each a call: numba's parallel passes (fusion, pre-lowering, lowering) grow faster
     than linearly with a loop's body, and the contact code inlined into a parallel loop was
@@ -55,7 +56,9 @@ def all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts, out):
     """
     size = max(PAIR_BLOCK, -(-n_pairs // (BLOCKS_PER_THREAD * max(1, int(consts[3])))))
     n_blocks = (n_pairs + size - 1) // size
+    deepest = 0.0
     for b in nb.prange(n_blocks):
         p0 = np.int64(b) * size
-        pair_forces(p0, min(p0 + size, np.int64(n_pairs)), lists, grains, shapes, walls, laws,
-                    consts, out)
+        deepest = max(deepest, pair_forces(p0, min(p0 + size, np.int64(n_pairs)), lists,
+                                           grains, shapes, walls, laws, consts, out))
+    return deepest

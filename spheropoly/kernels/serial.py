@@ -51,5 +51,6 @@ def _twin(kernel, name, inner=False, **callees):
 
 rebuild = _twin(broadphase.rebuild, "rebuild_serial", inner=True)
 all_pair_forces = _twin(pair_loop.all_pair_forces, "all_pair_forces_serial", inner=True)
+# the serial twin keeps its per-grain passes as two plain loops (integrate.FUSED_PASS)
 advance = _twin(integrate.advance, "advance_serial", rebuild=rebuild,
-                all_pair_forces=all_pair_forces)
+                all_pair_forces=all_pair_forces, FUSED_PASS=False)
