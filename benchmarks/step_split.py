@@ -9,8 +9,9 @@ alone on the same lists (the pair loop, one parallel region; less the time of th
 with no pairs, which is Python's call), and of
 ``kernels.broadphase.rebuild`` alone (times the rebuilds per step the run made). What is left
 is the two per-grain passes (pre-force update, sums of the pairs' rows and post-force
-update) and the serial bookkeeping between them. A kernel with three empty parallel loops over
-the grains gives the fork/join cost of a step's three parallel regions. Each figure with one
+update, one parallel loop) and the serial bookkeeping between them. A kernel with two empty
+parallel loops over the grains gives the fork/join cost of a step's two parallel regions (the
+pair loop and the per-grain pass). Each figure with one
 and with two threads; each part is run once before it is timed (compile time never enters a
 figure), and the median of ``--repeats`` timings is reported.
 
@@ -41,15 +42,14 @@ from spheropoly.thread_tuner import ThreadTuner
 
 
 @numba.njit(parallel=True, cache=True)
-def _three_regions(a, steps):
-    """Three empty parallel loops over ``a`` per step: the fork/join cost of a step."""
+def _two_regions(a, steps):
+    """Two empty parallel loops over ``a`` per step: the fork/join cost of a step's two
+    parallel regions (kernels/integrate.py: the pair loop and the per-grain pass)."""
     for _ in range(steps):
         for i in numba.prange(a.shape[0]):
             a[i] += 1.0
         for i in numba.prange(a.shape[0]):
             a[i] -= 1.0
-        for i in numba.prange(a.shape[0]):
-            a[i] *= 1.0
 
 
 def _pair_args(sim):
@@ -96,14 +96,14 @@ def split(sim, threads, steps, repeats):
     build = _median_time(lambda: rebuild(*_rebuild_args(sim)), max(3, repeats // 10))
     numba.set_num_threads(threads)
     a = np.zeros(len(sim.positions))
-    regions = _median_time(lambda: _three_regions(a, 100), max(3, repeats // 10)) / 100
+    regions = _median_time(lambda: _two_regions(a, 100), max(3, repeats // 10)) / 100
     n = len(sim.positions)
     rest = whole - pairs - build * rebuilds_per_step
     return {"threads": threads, "grains": n, "listed_pairs": int(sim._counts[0]),
             "contacts": int(sim.contact_count()), "rebuilds_per_step": rebuilds_per_step,
             "step_us": whole * 1e6, "pairs_us": pairs * 1e6, "rebuild_us": build * 1e6,
             "rebuild_share_us": build * rebuilds_per_step * 1e6, "per_grain_us": rest * 1e6,
-            "three_regions_us": regions * 1e6,
+            "two_regions_us": regions * 1e6,
             "ns_per_listed_pair": pairs / max(int(sim._counts[0]), 1) * 1e9,
             "per_grain_ns": rest / n * 1e9}
 
@@ -184,11 +184,11 @@ def main(argv=None):
              f"Written by `python benchmarks/step_split.py` ({time.strftime('%Y-%m-%d')}, "
              f"{machine['cores']} cores). µs per step; 'per-grain passes' is the step minus the "
              "pair loop and the rebuild's share: the pre-force and post-force passes and the "
-             "serial bookkeeping; 'three empty regions' is the fork/join cost of a step's three "
+             "serial bookkeeping; 'two empty regions' is the fork/join cost of a step's two "
              "parallel loops.", "",
              "| scene | threads | grains | listed pairs | contacts | step | pair loop | ns per "
              "listed pair | rebuilds/step | rebuild | rebuild share | per-grain passes | ns "
-             "per grain | three empty regions |", "|" + "---|" * 14]
+             "per grain | two empty regions |", "|" + "---|" * 14]
     for name, rs in rows.items():
         for r in rs:
             lines.append(
@@ -197,7 +197,7 @@ def main(argv=None):
                 f"{r['ns_per_listed_pair']:.1f} | {r['rebuilds_per_step']:.3f} | "
                 f"{r['rebuild_us']:.0f} | {r['rebuild_share_us']:.1f} | "
                 f"{r['per_grain_us']:.1f} | {r['per_grain_ns']:.1f} | "
-                f"{r['three_regions_us']:.1f} |")
+                f"{r['two_regions_us']:.1f} |")
     out.with_suffix(".md").write_text("\n".join(lines) + "\n")
     print("wrote", out.with_suffix(".md"))
 

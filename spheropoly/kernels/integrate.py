@@ -42,7 +42,7 @@ import numpy as np
 
 from .broadphase import OK as REBUILD_OK
 from .broadphase import rebuild
-from .contact import KIND_WALL
+from .contact import KIND_WALL, pair_forces
 from .pair_loop import all_pair_forces, pair_damping
 
 VERLET = 0
@@ -56,6 +56,13 @@ OVERLAP = 2
 LIST_OVERFLOW = 3
 OUT_OF_DOMAIN = 4
 EVENT_OVERFLOW = 5
+
+# at most this many listed pairs, the step computes them on its own thread instead of in the
+# pair loop's parallel region: a region costs ~2–3 µs of wake-up and join on this host's two
+# cores (benchmarks/step_split.py, "two empty regions"), the price of ~150 disk contacts or
+# more pairs that do not touch, and with one or two blocks (PAIR_BLOCK) there is little to
+# share. Each pair writes its own row: the result is the same either way
+SERIAL_PAIRS = 128
 
 # the per-grain passes fused into one parallel region (kernels/serial.py's twin of advance
 # compiles with False: two plain loops)
@@ -554,8 +561,14 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
         # forces of the current state without a step: Δt = 0 for the laws, so that tangential
         # springs are not advanced (ξ += v_t Δt) by a mere recomputation (refresh, first build)
         consts[0] = 0.0 if (first and compute_only) else dt
-        deepest = all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts,
+        if n_pairs <= SERIAL_PAIRS:
+            # too few pairs to pay for a parallel region (one block, or a few of cheap pairs):
+            # the same rows, computed here
+            deepest = pair_forces(0, n_pairs, lists, grains, shapes, walls, laws, consts,
                                   pair_out)
+        else:
+            deepest = all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts,
+                                      pair_out)
         # the next pass finishes this step and, if another follows in this call, starts it
         # — unless a pair overlaps beyond its allowed depth: then a grain will be flagged,
         # and the call must stop with the state of this step, not a start of the next
