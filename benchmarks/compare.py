@@ -15,7 +15,11 @@ Two copies of one version, run side by side so, differ too: by 4–10 % on a set
 pile (2026-12-15: two copies of one version gave 1.000 and 1.061 in one run, 0.954 and 0.993
 in another), we think from where each copy's code and arrays land in memory. So each version
 runs twice, in mirrored order (A B B A), and the ratios are given per copy and as their mean:
-a difference smaller than the spread of a version's two copies is not resolved.
+a difference smaller than the spread of a version's two copies is not resolved. The mirrored
+order cancels a drift, not a first-place effect: the copy built first ran ~9 % faster than the
+three after it in both runs of benchmarks/sittings/2026-12-22-amd-4/compare_fused_2threads*.txt,
+whichever the version. So a decoy copy of the first version is imported, built and warmed up
+before the timed copies, and never timed (``--no-decoy`` leaves it out).
 
 Printed per version: the time of the drop and settle to ``--duration`` (kernel loop only; a
 warm-up run compiles first), then the step time of ``--chunks`` chunks of the settled pile:
@@ -87,13 +91,16 @@ def main(argv=None):
     ap.add_argument("--same-dt", action="store_true",
                     help="run every version at the first version's Δt = auto (for versions "
                          "whose Δt rule differs: the kernels on the same trajectory length)")
+    ap.add_argument("--no-decoy", action="store_true",
+                    help="no untimed copy built before the timed ones (see above)")
     args = ap.parse_args(argv)
     versions = args.versions if len(args.versions) > 1 else [args.versions[0], "."]
     CACHE.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as scratch:
         sims = []
         order = list(range(len(versions))) + list(range(len(versions)))[::-1]  # A B B A
-        for place, v in enumerate(order):
+        decoy = []  # kept alive to the end, so that the timed copies are built after it
+        for place, v in ([] if args.no_decoy else [("decoy", 0)]) + list(enumerate(order)):
             label = f"spheropoly_v{v}_{place}"
             parent = _package_copy(versions[v], label, scratch)
             sys.path.insert(0, str(parent))
@@ -101,7 +108,10 @@ def main(argv=None):
             # compile or load, not timed: at the timed size, since the size picks the
             # kernels (below simulation.reading.SERIAL_BELOW grains the serial twins)
             bench.settle_scene(args.shape, n=args.grains).run(steps=20)
-            sims.append(bench.settle_scene(args.shape, n=args.grains))
+            (decoy if place == "decoy" else sims).append(bench.settle_scene(args.shape,
+                                                                            n=args.grains))
+            if place == "decoy":
+                decoy[0].run(steps=CHUNK)
         if args.same_dt:  # versions whose Δt = auto differs: compare the kernels at one Δt
             dt = sims[0].ensure_built().dt
             for sim in sims[1:]:
