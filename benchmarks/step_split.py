@@ -82,6 +82,9 @@ def split(sim, threads, steps, repeats):
     """µs per step of the whole step, the pair loop, the rebuild share and the rest."""
     numba.set_num_threads(threads)
     sim.tuner = ThreadTuner(threads)  # this count for every kernel call of the run
+    # the kernels of this count loaded (or compiled) before the timing: the first call of the
+    # parallel kernels in a process loads them from the cache, tens of ms
+    sim.run(steps=10)
     r0, s0 = int(sim._counts[2]), sim.timings["steps"]
     k0 = sim.timings["kernel_seconds"]
     sim.run(steps=steps)
