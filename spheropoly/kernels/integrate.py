@@ -424,7 +424,8 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
                         crossings += 1
         elif not FUSED_PASS:
             # two plain loops (the serial twin: no region to save; the fused loop's larger
-            # body ran 10–15 % slower on one thread)
+            # body ran 10–15 % slower on one thread, and the fused body run twice with a flag
+            # per half, instead of these copies, 3–5 % slower)
             if post:
                 for g in range(n):
                     g_flag[g] = 0
