@@ -95,10 +95,7 @@ def machine():
 def disk_costs(grains, threads, steps=4000):
     """ns per particle-step of free-falling and of settled disks, contacts per grain."""
     numba.set_num_threads(threads)
-    # compile or load before timing, at the timed size: the size picks the kernels (below
-    # simulation.reading.SERIAL_BELOW grains the serial twins), and a first call of the
-    # parallel kernels loads them from the cache, tens of ms inside a timed figure
-    warm = settle_scene("disk", n=grains, threads=threads)
+    warm = settle_scene("disk", n=200, threads=threads)
     warm.run(steps=20)
     sim = settle_scene("disk", n=grains, threads=threads)
     sim.ensure_built()
