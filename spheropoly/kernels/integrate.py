@@ -381,6 +381,13 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
     # mid-step, after the pre-force update.
     post = False
     pre = steps > 0 and not (compute_only or resume)
+    # no flags, and no crossings but those an interrupted step left for its resumption: set
+    # once per call, not per grain and step (a flag set stops the call in its step; a crossing
+    # is cleared when its event is written)
+    for g in range(n):
+        g_flag[g] = 0
+        if not resume:
+            g_cross[g] = -1.0
     while True:
         # ---- 4 and 1. post-force update of step `done`, pre-force update of the next ------
         # the rebuild decision and the exit count are reductions of this same loop
@@ -392,10 +399,6 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
         if FUSED_PASS and (post or pre):
             # one parallel region: each grain finished, then started
             for g in nb.prange(n):
-                if post:
-                    g_flag[g] = 0
-                if pre:
-                    g_cross[g] = -1.0
                 if not active[g]:
                     if pre:
                         g_disp[g] = 0.0
@@ -428,7 +431,6 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
             # per half, instead of these copies, 3–5 % slower)
             if post:
                 for g in range(n):
-                    g_flag[g] = 0
                     if active[g]:
                         flag = _finish_step(g, compute_only, integrator, rotate, dt, gx, gy,
                                             gear_coef, pos, ang, vel, omg, acc, alp, inv_mass,
@@ -439,7 +441,6 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
                             flagged += 1
             if pre:
                 for g in range(n):
-                    g_cross[g] = -1.0
                     if not active[g]:
                         g_disp[g] = 0.0
                         continue
