@@ -74,6 +74,8 @@ def test_a_stop_leaves_the_state_of_its_step_on_both_kernels():
     # (kernels/integrate.py): a step that flags a grain must not be followed by the start of
     # the next. The crossing stop above, on the serial twins and on the parallel kernels
     # (two threads), must come at the same step and leave the same state, to the bit.
+    # Each stopped state must be the drift of the flagged step from the state of the steps
+    # before it, to the bit — a start of the next step would have drifted the grains again.
     stops = []
     for twins in (True, False):
         sim = _square_stack(1e4, threads=1 if twins else 2)
@@ -83,6 +85,15 @@ def test_a_stop_leaves_the_state_of_its_step_on_both_kernels():
             sim.run(until=1.0)
         bottom = float(kernel(sim).wv[:4, 1].min())  # just crossed: within one step's travel
         assert -abs(sim.velocities[0, 1]) * sim.dt * 1.01 < bottom < 0.0
+        before = _square_stack(1e4, threads=1 if twins else 2)
+        before.serial_twins = twins
+        before.run(steps=sim.step_count)  # the steps before the flagged one: no stop
+        half = 0.5 * sim.dt
+        k = kernel(before)
+        vel = before.velocities + half * k.acc  # velocity Verlet's first half kick, then drift
+        omg = before.omegas + half * k.alp
+        np.testing.assert_array_equal(sim.positions, before.positions + sim.dt * vel)
+        np.testing.assert_array_equal(sim.angles, before.angles + sim.dt * omg)
         stops.append((sim.step_count, sim.positions.copy(), sim.velocities.copy(),
                       sim.angles.copy(), kernel(sim).wv[:20].copy()))
     assert stops[0][0] == stops[1][0] > 0

@@ -578,7 +578,6 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
         # leaves the other grains started on the next step; the state is lost anyway)
         post = True
         pre = done + 1 < steps and deepest <= 1.0
-    return done, RUNNING  # (not reached: the loop returns)
 
 
 @nb.njit(cache=True)
