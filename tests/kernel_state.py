@@ -9,6 +9,8 @@ kernels' names (``kernel(sim).f_spring`` is the private ``sim._f_spring``; the m
 one file.
 """
 
+import numpy as np
+
 from spheropoly.simulation.arrays import PRIVATE
 
 
@@ -33,3 +35,21 @@ def kernel(sim):
     """The kernel arrays of ``sim`` by name, read and written in place (built first)."""
     sim.ensure_built()
     return _KernelArrays(sim)
+
+
+def world_vertices(sim):
+    """Every grain's core vertices in the world frame now [length], rows in the order of the
+    kernel array ``wv`` (grain g's from ``gvoff[g]``), worked out as the force kernel works
+    them out (kernels/contact.py ``_world``: the body-frame vertices turned by the grain's
+    frame ``g_rot`` and moved to its centre, the same sums in the same order, so the same
+    bits). ``wv`` itself holds them as of the last list build."""
+    k = kernel(sim)
+    shape_of = sim.shape_of
+    counts = k.packed.counts[shape_of]
+    grain = np.repeat(np.arange(len(shape_of)), counts)
+    row = np.arange(len(grain)) - np.repeat(k.gvoff, counts)  # vertex index within its grain
+    body = k.packed.vertices[k.packed.offsets[shape_of][grain] + row]
+    x, y = k.pos[grain, 0], k.pos[grain, 1]
+    c, s = k.g_rot[grain, 0], k.g_rot[grain, 1]
+    return np.column_stack([x + c * body[:, 0] - s * body[:, 1],
+                            y + s * body[:, 0] + c * body[:, 1]])

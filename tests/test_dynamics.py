@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import spheropoly as sp
-from kernel_state import kernel
+from kernel_state import kernel, world_vertices
 
 
 def gas(model, n_side=4, integrator="verlet", dt=None, speed=1.0, seed=3, spin=2.0,
@@ -211,11 +211,11 @@ def test_same_input_same_trajectory_bitwise_for_any_thread_count(monkeypatch):
 
 @pytest.mark.parametrize("omega", [3.0, -250.0, 500.0])
 def test_turned_frame_follows_the_angle(omega):
-    """The vertices are made from a frame turned step by step (no sincos per step, Taylor
-    cos/sin of Δθ plus renormalisation; turns of 0.03 rad or more exact: the last case).
-    After 20 000 steps of free
-    spin its vertices must match the shape at the integrated angle to ~1e-13 of its size
-    — the rounding of θ itself — and the frame must stay of unit length."""
+    """The force kernel's vertices are made from a frame turned step by step (no sincos per
+    step, Taylor cos/sin of Δθ plus renormalisation; turns of 0.03 rad or more exact: the
+    last case). After 20 000 steps of free spin its vertices must match the shape at the
+    integrated angle to ~1e-13 of its size — the rounding of θ itself — and the frame must
+    stay of unit length."""
     sim = sp.Simulation(model=sp.ContactModel(normal="spring", tangential="none", kn=1e4),
                         gravity=(0.0, 0.0), dt=1e-4)
     shape = sp.shapes.regular_polygon(5, 0.2, 0.5)  # round: 0.05 rad per step is allowed
@@ -226,7 +226,7 @@ def test_turned_frame_follows_the_angle(omega):
     c, s = math.cos(theta), math.sin(theta)
     body = kernel(sim).packed.vertices[:shape.n_vertices]
     expected = sim.positions[0] + body @ np.array([[c, s], [-s, c]])
-    assert np.abs(kernel(sim).wv[:shape.n_vertices] - expected).max() < 1e-12
+    assert np.abs(world_vertices(sim)[:shape.n_vertices] - expected).max() < 1e-12
     assert abs(math.hypot(*kernel(sim).g_rot[0, :2]) - 1.0) < 1e-14
 
 

@@ -16,7 +16,7 @@ from contact_probe import PairProbe
 
 import spheropoly as sp
 from spheropoly.errors import ConfigError, SimulationError
-from kernel_state import kernel
+from kernel_state import kernel, world_vertices
 
 ELASTIC = sp.ContactModel(normal="spring", tangential="none", kn=1e5)
 
@@ -52,7 +52,7 @@ def test_stack_of_thin_squares_on_a_sharp_floor_stands():
     sim.run(until=1.5)
     mass = sim.masses[0]
     delta = 5 * mass * 9.81 / (2 * 1e6)
-    bottom = float(kernel(sim).wv[:4, 1].min())  # lowest core vertex of the bottom square
+    bottom = float(world_vertices(sim)[:4, 1].min())  # lowest core vertex of the bottom square
     assert bottom == pytest.approx(1e-4 - delta, abs=2e-7)
     assert _kinetic(sim) < 1e-9
 
@@ -65,7 +65,7 @@ def test_stack_of_thin_squares_too_soft_stops_at_the_crossing():
     with pytest.raises(SimulationError, match=r"step \d+ .*core of grain 0 crossed wall 0.*"
                                               r"raise kn, lower dt or enlarge the sweep radius"):
         sim.run(until=1.0)
-    bottom = float(kernel(sim).wv[:4, 1].min())
+    bottom = float(world_vertices(sim)[:4, 1].min())
     assert -abs(sim.velocities[0, 1]) * sim.dt * 1.01 < bottom < 0.0
 
 
@@ -83,7 +83,7 @@ def test_a_stop_leaves_the_state_of_its_step_on_both_kernels():
         assert sim.serial_kernels() is twins
         with pytest.raises(SimulationError, match=r"core of grain 0 crossed wall 0"):
             sim.run(until=1.0)
-        bottom = float(kernel(sim).wv[:4, 1].min())  # just crossed: within one step's travel
+        bottom = float(world_vertices(sim)[:4, 1].min())  # just crossed: within one step's travel
         assert -abs(sim.velocities[0, 1]) * sim.dt * 1.01 < bottom < 0.0
         before = _square_stack(1e4, threads=1 if twins else 2)
         before.serial_twins = twins
@@ -95,7 +95,7 @@ def test_a_stop_leaves_the_state_of_its_step_on_both_kernels():
         np.testing.assert_array_equal(sim.positions, before.positions + sim.dt * vel)
         np.testing.assert_array_equal(sim.angles, before.angles + sim.dt * omg)
         stops.append((sim.step_count, sim.positions.copy(), sim.velocities.copy(),
-                      sim.angles.copy(), kernel(sim).wv[:20].copy()))
+                      sim.angles.copy(), world_vertices(sim)[:20]))
     assert stops[0][0] == stops[1][0] > 0
     for serial, parallel in zip(stops[0][1:], stops[1][1:]):
         np.testing.assert_array_equal(serial, parallel)

@@ -4,12 +4,12 @@ Every grain carries its own half-skin h_i, set at each build from its speed (a f
 gets a wide one, a grain at rest in a pile a narrow one); pair (i, j) is listed, with its
 features, up to a gap of h_i + h_j, and a grain–wall pair up to 2 h_i. The lists are rebuilt
 (in parallel, into a deterministic order) as soon as some pair may have closed its gap: with
-the slack σ_i = h_i − (displacement of grain i since the build), when the two smallest
-slacks sum to less than zero, or one grain moved more than 2 h_i. Between builds every
-contact that can form is already in the lists, whatever the skins.
-Cost: O(N) for the cell list, and per close pair O(n_i + n_j + close features): vertices are
-first filtered against the other body's bounding circle, then look up the other body's edge
-grid, so the cost grows about linearly with vertices per grain.
+the slack σ_i = h_i − (displacement of grain i since the build), when the two smallest slacks
+sum to less than zero, or one grain moved more than 2 h_i. Between builds every contact that
+can form is already in the lists, whatever the skins. Cost: O(N) for the cell list, and per
+close pair O(n_i + n_j + close features): vertices are first filtered against the other body's
+bounding circle, then look up the other body's edge grid, so the cost grows about linearly with
+vertices per grain.
 
 Tangential springs survive a rebuild: every feature has a key (i, j, side, vertex, edge); the
 old and new lists are both sorted by key, and a merge copies each surviving spring. Each
@@ -26,6 +26,7 @@ import numba as nb
 import numpy as np
 
 from .contact import KIND_GRAIN, KIND_WALL
+from .frames import write_world_vertices
 from .options import INNER
 
 OK = 0
@@ -383,32 +384,31 @@ def rebuild(grains, shapes, walls, lists, staging, n_old):
     """Rebuild pair and feature lists; returns (code, n_pairs, n_features, culprit).
 
     The arguments are the named tuples of kernels/records.py and ``staging`` (below);
-    ``n_old``: the features of
-    the previous lists, whose keys and springs are in ``lists.old_key``/``old_spring``. The
-    features are generated once: each grain writes its pairs and features into its own
-    slot of the ``staging`` lists (tuple: pair i, j, kind, first feature, feature side,
-    vertex, edge, key, gap), a slot sized from that grain's counts at the previous build plus a
-    margin; a parallel copy then packs the slots in grain order. The few grains that
-    outgrew their slot are generated again straight into place. The lists come out the same,
-    in the same (key) order, as a serial build, for any thread count. Inactive grains
-    (``active[i] == 0``: removed from a silo) and switched-off walls (``wall_on[w] == 0``: an
-    opened gate) take no part. ``scratch`` is int64 ``[threads, 2·max vertices + N]``
-    (per-thread buffers); ``g_count`` is int64 ``[7, N + 1]``: rows 0–1 pair and feature
-    offsets, rows 2–3 each grain's counts (kept for the next build), rows 4–5 slot offsets,
-    row 6 the previous feature offsets.
-    ``domain`` = (xmin, ymin, xmax, ymax, cell size) [length].
-    ``skin_rule`` = (smallest pair skin, largest pair skin [length], horizon [time]): each
-    grain's half-skin, written to ``g_skin``, is its speed (|v| + |ω|(b − r): the fastest
-    any of its points can move) times the horizon, or its displacement ``g_disp`` over the
-    interval that ends now if larger, kept within half those bounds; equal bounds give one
-    fixed skin. The cell size must cover twice the bounding radius plus the
-    largest pair skin.
+    ``n_old``: the features of the previous lists, whose keys and springs are in
+    ``lists.old_key``/``old_spring``. The features are generated once: each grain writes its
+    pairs and features into its own slot of the ``staging`` lists (tuple: pair i, j, kind,
+    first feature, feature side, vertex, edge, key, gap), a slot sized from that grain's
+    counts at the previous build plus a margin; a parallel copy then packs the slots in grain
+    order. The few grains that outgrew their slot are generated again straight into place.
+    The lists come out the same, in the same (key) order, as a serial build, for any thread
+    count. Inactive grains (``active[i] == 0``: removed from a silo) and switched-off walls
+    (``wall_on[w] == 0``: an opened gate) take no part. ``scratch`` is int64
+    ``[threads, 2·max vertices + N]`` (per-thread buffers); ``g_count`` is int64
+    ``[7, N + 1]``: rows 0–1 pair and feature offsets, rows 2–3 each grain's counts (kept for
+    the next build), rows 4–5 slot offsets, row 6 the previous feature offsets.
+    ``domain`` = (xmin, ymin, xmax, ymax, cell size) [length]. ``skin_rule`` = (smallest
+    pair skin, largest pair skin [length], horizon [time]): each grain's half-skin, written
+    to ``g_skin``, is its speed (|v| + |ω|(b − r): the fastest any of its points can move)
+    times the horizon, or its displacement ``g_disp`` over the interval that ends now if
+    larger, kept within half those bounds; equal bounds give one fixed skin. The cell size
+    must cover twice the bounding radius plus the largest pair skin.
     """
     # the records' fields as locals (kernels/records.py): the parallel loops are handed only
     # the arrays they use
     pos, ang, g_rot, vel, omg = grains.pos, grains.ang, grains.rot, grains.vel, grains.omg
     active, shape_of, gvoff, wv = grains.active, grains.shape_of, grains.gvoff, grains.wv
     s_cnt, s_rad, s_bound = shapes.counts, shapes.radii, shapes.bounds
+    sv, s_off = shapes.vertices, shapes.offsets
     grid_meta, grid_start = shapes.grid_meta, shapes.grid_start
     grid_cells, grid_edges = shapes.grid_cells, shapes.grid_edges
     wall_a, wall_b, wall_r, wall_on = walls.a, walls.b, walls.r, walls.on
@@ -439,9 +439,9 @@ def rebuild(grains, shapes, walls, lists, staging, n_old):
         speed = (math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
                  + abs(omg[i]) * (s_bound[s] - s_rad[s]))
         g_skin[i] = min(h_hi, max(h_lo, speed * horizon, g_disp[i]))
-        if s_cnt[s] == 1:  # a disk's world vertex, its centre, is written here only
-            wv[gvoff[i], 0] = pos[i, 0]
-            wv[gvoff[i], 1] = pos[i, 1]
+        # world vertices are written here only, for this search (kernels/frames.py)
+        write_world_vertices(sv, (s_off[s], pos[i, 0], pos[i, 1], g_rot[i, 0], g_rot[i, 1]),
+                             s_cnt[s], wv, gvoff[i])
     for cx in range(ncx):
         for cy in range(ncy):
             cell_head[cx, cy] = -1

@@ -34,6 +34,7 @@ import math
 import numba as nb
 
 from .laws import dissipated_energy, normal_force_damped, stored_energy, tangential_force
+from .frames import world as _world
 from .options import INNER
 
 KIND_GRAIN = 0
@@ -60,20 +61,25 @@ def _faces_from_end(ax, ay, vx, vy, inv_len2, px, py):
 
 
 @nb.njit(**INNER)
-def _open_edges(wv, off, n, eoff, e_inv2, v, px, py, wx, wy):
+def _open_edges(sv, frame, n, e_inv2, v, px, py, wx, wy):
     """How many core edges at vertex v (point P) of a grain face W: W's projection on them is
-    not P (0, 1 or 2: a disk has no edge, a pill one — vertex 0 → 1 —, a polygon two) [-]."""
+    not P (0, 1 or 2: a disk has no edge, a pill one — vertex 0 → 1 —, a polygon two) [-].
+    ``frame``: the grain's, see kernels.frames.world."""
     if n == 1:
         return 0
+    eoff = frame[0]
     if n == 2:
         if v == 0:
-            return _faces_from_start(px, py, wv[off + 1, 0], wv[off + 1, 1], wx, wy)
-        return _faces_from_end(wv[off, 0], wv[off, 1], px, py, e_inv2[eoff], wx, wy)
-    nxt = off + v + 1 if v + 1 < n else off
+            qx, qy = _world(sv, frame, 1)
+            return _faces_from_start(px, py, qx, qy, wx, wy)
+        ax, ay = _world(sv, frame, 0)
+        return _faces_from_end(ax, ay, px, py, e_inv2[eoff], wx, wy)
+    nxt = v + 1 if v + 1 < n else 0
     vp = v - 1 if v > 0 else n - 1
-    return (_faces_from_start(px, py, wv[nxt, 0], wv[nxt, 1], wx, wy)
-            + _faces_from_end(wv[off + vp, 0], wv[off + vp, 1], px, py, e_inv2[eoff + vp],
-                              wx, wy))
+    qx, qy = _world(sv, frame, nxt)
+    ax, ay = _world(sv, frame, vp)
+    return (_faces_from_start(px, py, qx, qy, wx, wy)
+            + _faces_from_end(ax, ay, px, py, e_inv2[eoff + vp], wx, wy))
 
 
 @nb.njit(**INNER)
@@ -87,16 +93,16 @@ def _segments_cross(ax, ay, bx, by, cx, cy, dx, dy):
 
 
 @nb.njit(**INNER)
-def _inside_core(wv, off, n, px, py):
-    """True if P lies inside the core polygon (n ≥ 3 vertices from ``off``): crossing number.
-    Called only when P is on the inner side of an edge it touches (rare), so O(n) is fine."""
+def _inside_core(sv, frame, n, px, py):
+    """True if P lies inside the core polygon (n ≥ 3 vertices; ``frame``: see
+    kernels.frames.world): crossing number. Called only when P is on the inner side of an
+    edge it touches (rare), so O(n) is fine."""
     inside = False
+    bx, by = _world(sv, frame, 0)
     for k in range(n):
-        ax = wv[off + k, 0]
-        ay = wv[off + k, 1]
-        kb = off + k + 1 if k + 1 < n else off
-        bx = wv[kb, 0]
-        by = wv[kb, 1]
+        ax = bx
+        ay = by
+        bx, by = _world(sv, frame, k + 1 if k + 1 < n else 0)
         if (ay > py) != (by > py):
             xc = ax + (py - ay) * (bx - ax) / (by - ay)
             if px < xc:
@@ -105,30 +111,28 @@ def _inside_core(wv, off, n, px, py):
 
 
 @nb.njit(**INNER)
-def _owner_edge_crosses(wv, off, n, v, px, py, ax, ay, bx, by):
-    """True if a core edge of a grain at its vertex v (point P) crosses the segment AB."""
+def _owner_edge_crosses(sv, frame, n, v, px, py, ax, ay, bx, by):
+    """True if a core edge of a grain at its vertex v (point P) crosses the segment AB
+    (``frame``: the grain's, see kernels.frames.world)."""
     if n == 1:
         return False
     if n == 2:
-        o = off + 1 - v
-        return _segments_cross(px, py, wv[o, 0], wv[o, 1], ax, ay, bx, by)
-    nxt = off + v + 1 if v + 1 < n else off
-    prv = off + v - 1 if v > 0 else off + n - 1
-    return (_segments_cross(px, py, wv[nxt, 0], wv[nxt, 1], ax, ay, bx, by)
-            or _segments_cross(px, py, wv[prv, 0], wv[prv, 1], ax, ay, bx, by))
+        ox, oy = _world(sv, frame, 1 - v)
+        return _segments_cross(px, py, ox, oy, ax, ay, bx, by)
+    nx, ny = _world(sv, frame, v + 1 if v + 1 < n else 0)
+    if _segments_cross(px, py, nx, ny, ax, ay, bx, by):
+        return True
+    qx, qy = _world(sv, frame, v - 1 if v > 0 else n - 1)
+    return _segments_cross(px, py, qx, qy, ax, ay, bx, by)
 
 
 @nb.njit(**INNER)
-def _edge_projection(wv, off, n, e, inv_len2, px, py):
-    """Core edge e of a body (its vertices from ``off`` in ``wv``, ``n`` of them): A, B,
+def _edge_projection(sv, frame, n, e, inv_len2, px, py):
+    """Core edge e of a body (``n`` vertices; ``frame``: see kernels.frames.world): A, B,
     E = B − A, and the parameter t of P's projection on the edge's line, unclamped
     [length ×6, -]. ``inv_len2`` = 1/|E|² (precomputed: no division per feature)."""
-    ia = off + e
-    ib = ia + 1 if e + 1 < n else off  # no integer modulo here
-    ax = wv[ia, 0]
-    ay = wv[ia, 1]
-    bx = wv[ib, 0]
-    by = wv[ib, 1]
+    ax, ay = _world(sv, frame, e)
+    bx, by = _world(sv, frame, e + 1 if e + 1 < n else 0)  # no integer modulo here
     ex = bx - ax
     ey = by - ay
     return ax, ay, bx, by, ex, ey, ((px - ax) * ex + (py - ay) * ey) * inv_len2
@@ -288,7 +292,7 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
     f_start, f_side, f_v, f_e = lists.f_start, lists.f_side, lists.f_v, lists.f_e
     f_gap, f_spring, g_disp = lists.f_gap, lists.f_spring, lists.disp
     pos, vel, omg, g_rad = grains.pos, grains.vel, grains.omg, grains.rad
-    shape_of, gvoff, wv = grains.shape_of, grains.gvoff, grains.wv
+    shape_of, g_rot, sv = grains.shape_of, grains.rot, shapes.vertices
     s_off, s_cnt, s_rad, e_inv2 = shapes.offsets, shapes.counts, shapes.radii, shapes.edge_inv_len2
     wall_rows = walls.rows
     law_gg, law_gw, normal_id, tangential_id = laws.grain, laws.wall, laws.normal, laws.tangential
@@ -330,7 +334,8 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
         si = shape_of[i]
         ni = s_cnt[si]
         ri = s_rad[si]
-        offi = gvoff[i]
+        # the grain's frame for its world vertices (kernels.frames.world)
+        fri = (s_off[si], xi, yi, g_rot[i, 0], g_rot[i, 1])
         if kind == KIND_GRAIN:
             xj = pos[j, 0]
             yj = pos[j, 1]
@@ -340,8 +345,8 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
             sj = shape_of[j]
             nj = s_cnt[sj]
             rj = s_rad[sj]
-            offj = gvoff[j]
             eoffj = s_off[sj]
+            frj = (eoffj, xj, yj, g_rot[j, 0], g_rot[j, 1])
             law = law_gg
         else:
             xj = 0.0
@@ -351,8 +356,8 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
             wj = 0.0
             nj = 2
             rj = wall_rows[j, 4]
-            offj = 0
             eoffj = 0
+            frj = (eoffj, 0.0, 0.0, 1.0, 0.0)  # (a wall's ends are in wall_rows)
             law = law_gw
         small = min(ri, rj) if rj > 0.0 else ri
         allowed = max_overlap_fraction * small
@@ -382,12 +387,10 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
             n_o = nj if s0 else ni  # vertices of the body that owns feature e
             # owner point P (a vertex) and the other body's edge A → B (or disk centre)
             if lean:
-                own = offi if s0 else offj
-                oth = offj if s0 else offi
-                px = wv[own + v, 0]
-                py = wv[own + v, 1]
+                px, py = _world(sv, fri if s0 else frj, v)
                 ax, ay, bx, by, ex, ey, t = _edge_projection(
-                    wv, oth, n_o, e, e_inv2[(eoffj if s0 else eoffi) + e], px, py)
+                    sv, frj if s0 else fri, n_o, e, e_inv2[(eoffj if s0 else eoffi) + e], px,
+                    py)
                 tc = min(1.0, max(0.0, t))
                 dx = px - ax - tc * ex
                 dy = py - ay - tc * ey
@@ -396,12 +399,18 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
                     f_spring[f, 1] = 0.0
                     continue
             else:
-                if s0:  # a disk's world vertex is its centre (kept in wv at list builds only)
-                    px = xi if ni == 1 else wv[offi + v, 0]
-                    py = yi if ni == 1 else wv[offi + v, 1]
+                if s0:  # a disk's world vertex is its centre
+                    if ni == 1:
+                        px = xi
+                        py = yi
+                    else:
+                        px, py = _world(sv, fri, v)
                 elif kind == KIND_GRAIN:
-                    px = xj if nj == 1 else wv[offj + v, 0]
-                    py = yj if nj == 1 else wv[offj + v, 1]
+                    if nj == 1:
+                        px = xj
+                        py = yj
+                    else:
+                        px, py = _world(sv, frj, v)
                 else:
                     px = wall_rows[j, 0] if v == 0 else wall_rows[j, 2]
                     py = wall_rows[j, 1] if v == 0 else wall_rows[j, 3]
@@ -432,7 +441,7 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
                         t = ((px - ax) * ex + (py - ay) * ey) * (1.0 / (ex * ex + ey * ey))
                     else:
                         ax, ay, bx, by, ex, ey, t = _edge_projection(
-                            wv, offj if s0 else offi, n_o, e,
+                            sv, frj if s0 else fri, n_o, e,
                             e_inv2[(eoffj if s0 else eoffi) + e], px, py)
                     tc = min(1.0, max(0.0, t))
                     dx = px - ax - tc * ex
@@ -472,13 +481,13 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
                 # edge at P crossing a pill's or a wall's core segment
                 if n_o >= 3:  # (a wall counts as 2 vertices)
                     if ex * (py - ay) - ey * (px - ax) > 0.0 and _inside_core(
-                            wv, offj if s0 else offi, n_o, px, py):
+                            sv, frj if s0 else fri, n_o, px, py):
                         crossed = True
                 elif s0:
-                    crossed = crossed or _owner_edge_crosses(wv, offi, ni, v, px, py, ax, ay, bx,
+                    crossed = crossed or _owner_edge_crosses(sv, fri, ni, v, px, py, ax, ay, bx,
                                                              by)
                 elif kind == KIND_GRAIN:
-                    crossed = crossed or _owner_edge_crosses(wv, offj, nj, v, px, py, ax, ay, bx,
+                    crossed = crossed or _owner_edge_crosses(sv, frj, nj, v, px, py, ax, ay, bx,
                                                              by)
                 else:  # a wall end against a pill's core
                     crossed = crossed or _segments_cross(wall_rows[j, 0], wall_rows[j, 1], wall_rows[j, 2],
@@ -504,7 +513,7 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
                     dvv2 = dvx * dvx + dvy * dvy
                     if dvv2 >= reach2:  # the usual case: the vertices are apart
                         continue
-                    m = _open_edges(wv, offi, ni, eoffi, e_inv2, v, px, py, wx, wy)
+                    m = _open_edges(sv, fri, ni, e_inv2, v, px, py, wx, wy)
                     if e >= 0:
                         if n_w == 2:  # a pill's or a wall's one edge A → B
                             if end == 0:
@@ -515,9 +524,9 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
                                 m += _faces_from_end(ax, ay, bx, by, inv, px, py)
                         else:  # a polygon's vertex e: edges to its next (B) and from the previous
                             ep = e - 1 if e > 0 else nj - 1
+                            qx, qy = _world(sv, frj, ep)
                             m += (_faces_from_start(ax, ay, bx, by, px, py)
-                                  + _faces_from_end(wv[offj + ep, 0], wv[offj + ep, 1], ax, ay,
-                                                    e_inv2[eoffj + ep], px, py))
+                                  + _faces_from_end(qx, qy, ax, ay, e_inv2[eoffj + ep], px, py))
                     code = (codes >> (3 * end)) & 7
                     if code == 0:  # the pair comes within reach now
                         code = m + 1

@@ -43,6 +43,7 @@ import numpy as np
 from .broadphase import OK as REBUILD_OK
 from .broadphase import rebuild
 from .contact import KIND_WALL, pair_forces
+from .frames import rotation, world_vertices
 from .pair_loop import all_pair_forces, pair_damping
 
 VERLET = 0
@@ -70,74 +71,6 @@ FUSED_PASS = True
 
 GEAR_COEF = np.array([3.0 / 16.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
 GEAR_COEF_DAMPED = np.array([3.0 / 20.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 6.0, 1.0 / 60.0])
-
-
-# 1/k! for the Taylor series of cos and sin in _rotation
-_INV_FACT3 = 1.0 / 6.0
-_INV_FACT4 = 1.0 / 24.0
-_INV_FACT5 = 1.0 / 120.0
-_INV_FACT6 = 1.0 / 720.0
-_INV_FACT7 = 1.0 / 5040.0
-
-
-@nb.njit(cache=True, inline="always")
-def _rotation(g, ang, g_rot, exact):
-    """(cos θ, sin θ) of grain g, kept in ``g_rot[g]`` = (cos, sin, θ it belongs to).
-
-    Per step the frame is turned by the rotation since, Δθ = θ − θ_last: for |Δθ| < 0.03 rad
-    with cos Δθ and sin Δθ from their Taylor series (remainders below 2e-17), then brought
-    back to unit length by one Newton step — no libm sincos per grain per step (settled pile
-    of 2000 hexagons: 212 → 197 µs per step). Whatever changes θ (an integrator, a user), the
-    frame follows it; larger turns and ``exact`` take cos θ and sin θ directly. Rounding moves
-    the frame off θ by ~1e-16 rad per step, below the rounding of θ itself (ulp(θ) ≥ 1e-16
-    for |θ| ≥ 1).
-    """
-    d = ang[g] - g_rot[g, 2]
-    if exact or abs(d) >= 0.03:
-        c = math.cos(ang[g])
-        s = math.sin(ang[g])
-    elif d != 0.0:
-        d2 = d * d
-        # Horner with the reciprocal factorials as constants: LLVM keeps a division by 12.0
-        # a division (it is not exact), five of them per grain per step
-        cd = 1.0 - d2 * (0.5 - d2 * (_INV_FACT4 - d2 * _INV_FACT6))
-        sd = d * (1.0 - d2 * (_INV_FACT3 - d2 * (_INV_FACT5 - d2 * _INV_FACT7)))
-        c0 = g_rot[g, 0]
-        s0 = g_rot[g, 1]
-        c = c0 * cd - s0 * sd
-        s = s0 * cd + c0 * sd
-        k = 1.5 - 0.5 * (c * c + s * s)  # 1/√(c² + s²) to O((c² + s² − 1)²)
-        c *= k
-        s *= k
-    else:
-        return g_rot[g, 0], g_rot[g, 1]
-    g_rot[g, 0] = c
-    g_rot[g, 1] = s
-    g_rot[g, 2] = ang[g]
-    return c, s
-
-
-@nb.njit(cache=True, inline="always")
-def _world_vertices(g, pos, ang, g_rot, exact, shape_of, gvoff, sv, s_off, s_cnt, wv):
-    """Grain g's core vertices in the world frame into ``wv`` [length]. The step calls it for
-    polygons and pills only: a disk's one vertex is its centre, which the force kernel reads
-    from ``pos`` and the list build copies into ``wv`` (the scene-changed path calls it for
-    every grain)."""
-    s = shape_of[g]
-    if s_cnt[s] == 1:  # a disk: its one vertex is its centre, no trigonometry
-        wv[gvoff[g], 0] = pos[g, 0]
-        wv[gvoff[g], 1] = pos[g, 1]
-        return
-    c, sn = _rotation(g, ang, g_rot, exact)
-    x = pos[g, 0]
-    y = pos[g, 1]
-    base = s_off[s]
-    out = gvoff[g]
-    for k in range(s_cnt[s]):
-        bx = sv[base + k, 0]
-        by = sv[base + k, 1]
-        wv[out + k, 0] = x + c * bx - sn * by
-        wv[out + k, 1] = y + sn * bx + c * by
 
 
 @nb.njit(cache=True, inline="always")
@@ -237,12 +170,13 @@ def _finish_step(g, compute_only, integrator, rotate, dt, gx, gy, gear_coef, pos
 
 @nb.njit(cache=True, inline="always")
 def _start_step(g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear,
-                shape_of, gvoff, sv, s_off, s_cnt, s_rad, s_bound, wv, pos_ref, ang_ref,
-                g_disp, g_skin, exit_enabled, exit_y, exited, g_cross):
+                shape_of, s_cnt, s_rad, s_bound, pos_ref, ang_ref, g_disp, g_skin,
+                exit_enabled, exit_y, exited, g_cross):
     """Grain g's pre-force update (Verlet: half kick + drift; Euler: kick + drift; Gear:
-    predict), its world vertices, its largest displacement since the last list build, and
-    the crossing of the exit line (the fraction of the step at which it crossed, into
-    ``g_cross[g]``). Returns its slack h_g − displacement [length] and whether it crossed."""
+    predict), its frame (kernels.frames.rotation), its largest displacement since the last
+    list build, and the crossing of the exit line (the fraction of the step at which it crossed,
+    into ``g_cross[g]``). Returns its slack h_g − displacement [length] and whether it
+    crossed."""
     half = 0.5 * dt
     y_old = pos[g, 1]
     if integrator == VERLET:
@@ -279,10 +213,12 @@ def _start_step(g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, 
             ang[g] = gear[g, 0, 2]
             omg[g] = gear[g, 1, 2] / dt
     s = shape_of[g]
-    # a disk's one world vertex is its centre: the force kernel reads the centre, and the
-    # list build copies it (writing it here cost a third of this loop)
+    # the frame only, not the world vertices: the force kernel turns the few vertices its
+    # features touch (kernels.contact._world) and the list build writes ``wv`` for its own
+    # use (settled pile of 1000 cows, 56 vertices each: the per-grain passes spent two
+    # thirds of their time writing them); a disk has no frame to keep
     if s_cnt[s] > 1:
-        _world_vertices(g, pos, ang, g_rot, False, shape_of, gvoff, sv, s_off, s_cnt, wv)
+        rotation(g, ang, g_rot, False)
     # the largest displacement of any point of the grain since the last build (kept as a
     # running maximum: the force kernel's skip of far features needs a bound that never
     # shrinks between builds)
@@ -327,7 +263,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
     the thread count — and (written by :func:`elastic_shares`, not here) the elastic energy
     of its contacts; ``tally.diag`` receives (grain, other, pair, step) of a stop and
     ``tally.ledger[2]`` its value (overlap ratio or needed list size).
-    ``grains.rot``: each grain's frame (cos θ, sin θ, θ), see :func:`_rotation`.
+    ``grains.rot``: each grain's frame (cos θ, sin θ, θ), see kernels.frames.rotation.
     ``run.disks_only``: every grain is a disk, so the pair loop takes the disk path without
     looking up shapes (kernels.contact.pair_forces; False takes the general dispatch, the
     same numbers: a check). ``run.threads``: the numba thread count of this call (the pair
@@ -416,8 +352,8 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
                 if pre:
                     slack, crossed = _start_step(
                         g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear,
-                        shape_of, gvoff, sv, s_off, s_cnt, s_rad, s_bound, wv, pos_ref,
-                        ang_ref, g_disp, g_skin, exit_enabled, exit_y, exited, g_cross)
+                        shape_of, s_cnt, s_rad, s_bound, pos_ref, ang_ref, g_disp, g_skin,
+                        exit_enabled, exit_y, exited, g_cross)
                     if slack < 0.0:
                         moved += 1
                         if slack < -g_skin[g]:
@@ -446,8 +382,8 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
                         continue
                     slack, crossed = _start_step(
                         g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear,
-                        shape_of, gvoff, sv, s_off, s_cnt, s_rad, s_bound, wv, pos_ref,
-                        ang_ref, g_disp, g_skin, exit_enabled, exit_y, exited, g_cross)
+                        shape_of, s_cnt, s_rad, s_bound, pos_ref, ang_ref, g_disp, g_skin,
+                        exit_enabled, exit_y, exited, g_cross)
                     if slack < 0.0:
                         moved += 1
                         if slack < -g_skin[g]:
@@ -534,7 +470,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
         else:
             for g in range(n):
                 if active[g]:  # the scene changed: frames straight from the angles
-                    _world_vertices(g, pos, ang, g_rot, True, shape_of, gvoff, sv, s_off, s_cnt,
+                    world_vertices(g, pos, ang, g_rot, True, shape_of, gvoff, sv, s_off, s_cnt,
                                     wv)
             need_rebuild = True
         if need_rebuild:

@@ -27,7 +27,7 @@ Grains = namedtuple("Grains", [
     "shape_of",     # int [N] index into Shapes
     "gvoff",        # int64 [N] each grain's first row in ``wv``
     "rad",          # float [N] sweep radius [length]
-    "wv",           # float [V, 2] world vertices of the cores [length]
+    "wv",           # float [V, 2] world vertices of the cores, as of the last list build [length]
     "gear",         # float [N, 6, 3] Gear predictor's scaled derivatives (x, y, θ)
 ])
 

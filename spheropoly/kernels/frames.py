@@ -1,0 +1,99 @@
+"""Grain frames and world vertices.
+
+A polygon's or pill's core vertices are kept in its body frame (the packed shapes'
+``vertices``); each grain carries its frame (cos θ, sin θ, θ it belongs to), turned step by
+step (:func:`rotation`). The force kernel works out the world vertices its listed features
+touch (:func:`world`); the list build writes every grain's into ``wv`` for its own search
+(:func:`write_world_vertices`), with the same sums, so the two agree to the bit. Writing and
+re-reading every vertex of every grain each step was two thirds of a settled cow pile's
+per-grain passes (docs/architecture.md, "World vertices where they are used").
+"""
+
+import math
+
+import numba as nb
+
+from .options import INNER
+
+# 1/k! for the Taylor series of cos and sin in rotation
+_INV_FACT3 = 1.0 / 6.0
+_INV_FACT4 = 1.0 / 24.0
+_INV_FACT5 = 1.0 / 120.0
+_INV_FACT6 = 1.0 / 720.0
+_INV_FACT7 = 1.0 / 5040.0
+
+
+@nb.njit(cache=True, inline="always")
+def rotation(g, ang, g_rot, exact):
+    """(cos θ, sin θ) of grain g, kept in ``g_rot[g]`` = (cos, sin, θ it belongs to).
+
+    Per step the frame is turned by the rotation since, Δθ = θ − θ_last: for |Δθ| < 0.03 rad
+    with cos Δθ and sin Δθ from their Taylor series (remainders below 2e-17), then brought
+    back to unit length by one Newton step — no libm sincos per grain per step (settled pile
+    of 2000 hexagons: 212 → 197 µs per step). Whatever changes θ (an integrator, a user), the
+    frame follows it; larger turns and ``exact`` take cos θ and sin θ directly. Rounding moves
+    the frame off θ by ~1e-16 rad per step, below the rounding of θ itself (ulp(θ) ≥ 1e-16
+    for |θ| ≥ 1).
+    """
+    d = ang[g] - g_rot[g, 2]
+    if exact or abs(d) >= 0.03:
+        c = math.cos(ang[g])
+        s = math.sin(ang[g])
+    elif d != 0.0:
+        d2 = d * d
+        # Horner with the reciprocal factorials as constants: LLVM keeps a division by 12.0
+        # a division (it is not exact), five of them per grain per step
+        cd = 1.0 - d2 * (0.5 - d2 * (_INV_FACT4 - d2 * _INV_FACT6))
+        sd = d * (1.0 - d2 * (_INV_FACT3 - d2 * (_INV_FACT5 - d2 * _INV_FACT7)))
+        c0 = g_rot[g, 0]
+        s0 = g_rot[g, 1]
+        c = c0 * cd - s0 * sd
+        s = s0 * cd + c0 * sd
+        k = 1.5 - 0.5 * (c * c + s * s)  # 1/√(c² + s²) to O((c² + s² − 1)²)
+        c *= k
+        s *= k
+    else:
+        return g_rot[g, 0], g_rot[g, 1]
+    g_rot[g, 0] = c
+    g_rot[g, 1] = s
+    g_rot[g, 2] = ang[g]
+    return c, s
+
+
+@nb.njit(**INNER)
+def world(sv, frame, k):
+    """Core vertex k of a body in the world frame [length], from its body-frame vertex in
+    ``sv`` and ``frame`` = (first row of the body's shape in ``sv``, x, y [length], cos θ,
+    sin θ): the force kernel turns only the vertices its features touch
+    (docs/architecture.md, "World vertices where they are used")."""
+    base, x, y, c, s = frame
+    bx = sv[base + k, 0]
+    by = sv[base + k, 1]
+    return x + c * bx - s * by, y + s * bx + c * by
+
+
+@nb.njit(cache=True, inline="always")
+def write_world_vertices(sv, frame, n, wv, out):
+    """A body's ``n`` core vertices in the world frame (:func:`world`; a disk's one vertex
+    is its centre) into rows ``out`` … ``out + n − 1`` of ``wv`` [length]: the list build's
+    copy of every grain's."""
+    if n == 1:
+        wv[out, 0] = frame[1]
+        wv[out, 1] = frame[2]
+        return
+    for k in range(n):
+        wv[out + k, 0], wv[out + k, 1] = world(sv, frame, k)
+
+
+@nb.njit(cache=True, inline="always")
+def world_vertices(g, pos, ang, g_rot, exact, shape_of, gvoff, sv, s_off, s_cnt, wv):
+    """Grain g's core vertices in the world frame into ``wv`` [length], its frame first
+    (:func:`rotation`): for a scene that changed (a step keeps only the frames; the list
+    build writes ``wv``: :func:`write_world_vertices`)."""
+    s = shape_of[g]
+    if s_cnt[s] == 1:  # a disk: its one vertex is its centre, no trigonometry
+        wv[gvoff[g], 0] = pos[g, 0]
+        wv[gvoff[g], 1] = pos[g, 1]
+        return
+    c, sn = rotation(g, ang, g_rot, exact)
+    write_world_vertices(sv, (s_off[s], pos[g, 0], pos[g, 1], c, sn), s_cnt[s], wv, gvoff[g])
