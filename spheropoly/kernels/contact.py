@@ -249,9 +249,10 @@ def _disk_pair(p, i, j, f, f_spring, pos, vel, omg, ri, rj, law, gamma, normal_i
     out[p, 1] = fy
     out[p, 2] = -arm_i * ft
     out[p, 3] = -arm_j * ft
-    out[p, 4] = dissipated_energy(tangential_id, law, fn, delta, -vn, ft, vt, spring_old,
-                                  spring, dt)
-    out[p, 5] = stored_energy(normal_id, tangential_id, law, delta, spring)
+    # each grain's half of the pair's energies (see pair_forces)
+    out[p, 4] = 0.5 * dissipated_energy(tangential_id, law, fn, delta, -vn, ft, vt,
+                                        spring_old, spring, dt)
+    out[p, 5] = 0.5 * stored_energy(normal_id, tangential_id, law, delta, spring)
     out[p, 6] = delta / (max_overlap_fraction * min(ri, rj))
     out[p, 7] = 1.0
 
@@ -265,10 +266,11 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
     The arguments are the named tuples of kernels/records.py; below, the fields by their
     local names. ``pair_gamma[p]``: the pair's damping coefficient [force·time/length]
     (:func:`pair_damping`).
-    ``out[p]`` = (F_x on i, F_y on i, torque on i, torque on j, energy dissipated this step,
-    stored energy, worst δ / allowed δ — or CORE_CROSSING if the cores cross —, number of
-    active contacts) [force, force, force·length, force·length, energy, energy, -, -]. Body j
-    receives −F. ``f_spring`` ``[F, 2]``: per feature the tangential spring [length] and the
+    ``out[p]`` = (F_x on i, F_y on i, torque on i, torque on j, a grain's share of the energy
+    dissipated this step and of the stored energy — half of a grain–grain pair's, all of a
+    grain–wall pair's, so that each grain sums its rows without looking up the pair's kind —,
+    worst δ / allowed δ — or CORE_CROSSING if the cores cross —, number of active contacts)
+    [force, force, force·length, force·length, energy, energy, -, -]. Body j receives −F. ``f_spring`` ``[F, 2]``: per feature the tangential spring [length] and the
     entry codes of the vertex pairs it hosts (3 bits per end; see the module docstring).
     ``e_inv2``: 1/|E|² of each packed core edge [1/length²] (saves a division per feature).
     ``wall_rows``: float64 ``[W, 5]`` rows (x_a, y_a, x_b, y_b, radius) [length].
@@ -569,8 +571,9 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
         out[p, 1] = fyi
         out[p, 2] = ti
         out[p, 3] = tj
-        out[p, 4] = lost
-        out[p, 5] = energy
+        share = 0.5 if kind == KIND_GRAIN else 1.0  # a wall takes no share
+        out[p, 4] = share * lost
+        out[p, 5] = share * energy
         if worst == CORE_CROSSING:
             pass
         elif active > 0:  # the deepest overlap over the allowed one (one division per pair)

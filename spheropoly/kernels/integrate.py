@@ -42,7 +42,7 @@ import numpy as np
 
 from .broadphase import OK as REBUILD_OK
 from .broadphase import rebuild
-from .contact import KIND_WALL, pair_forces
+from .contact import pair_forces
 from .frames import rotation, world_vertices
 from .pair_loop import all_pair_forces, pair_damping
 
@@ -74,14 +74,7 @@ GEAR_COEF_DAMPED = np.array([3.0 / 20.0, 251.0 / 360.0, 1.0, 11.0 / 18.0, 1.0 / 
 
 
 @nb.njit(cache=True, inline="always")
-def _share(pair_kind, p):
-    """A grain's share of pair p's energies: half of a grain–grain pair's (the other half goes
-    to its partner), all of a grain–wall pair's [-]."""
-    return 1.0 if pair_kind[p] == KIND_WALL else 0.5
-
-
-@nb.njit(cache=True, inline="always")
-def _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out):
+def _sum_pairs(g, g_pstart, g_plist, pair_out):
     """Grain g's force and torque from its listed pairs, their worst overlap ratio, and its
     share of the energy they dissipated this step, summed in the order of the grain's list
     [force, force, force·length, -, energy] (one pass over the pairs' rows: the elastic
@@ -104,7 +97,7 @@ def _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out):
             fy -= pair_out[p, 1]
             tq += pair_out[p, 3]
         w = pair_out[p, 6]
-        lost += _share(pair_kind, p) * pair_out[p, 4]
+        lost += pair_out[p, 4]  # the grain's share (kernels.contact.pair_forces)
         if w > worst:
             worst = w
     return fx, fy, tq, worst, lost
@@ -112,14 +105,14 @@ def _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out):
 
 @nb.njit(cache=True, inline="always")
 def _finish_step(g, compute_only, integrator, rotate, dt, gx, gy, gear_coef, pos, ang, vel,
-                 omg, acc, alp, inv_mass, inv_inertia, gear, g_pstart, g_plist, pair_kind,
-                 pair_out, g_energy):
+                 omg, acc, alp, inv_mass, inv_inertia, gear, g_pstart, g_plist, pair_out,
+                 g_energy):
     """Grain g's post-force update: its pairs' rows summed (:func:`_sum_pairs`), its share of
     their dissipated energy into the ledger, the acceleration [length/time²], and the
     integrator's second half (Verlet: half kick; Gear: correct); with ``compute_only`` the
     accelerations only. Returns the grain's flag: 0, NONFINITE or OVERLAP."""
     half = 0.5 * dt
-    fx, fy, tq, worst, lost = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)
+    fx, fy, tq, worst, lost = _sum_pairs(g, g_pstart, g_plist, pair_out)
     if not compute_only:
         g_energy[g, 0] += lost
     ax = fx * inv_mass[g] + gx
@@ -232,7 +225,7 @@ def _start_step(g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, 
 
 
 @nb.njit(cache=True)
-def elastic_shares(active, g_pstart, g_plist, pair_kind, pair_out, g_energy):
+def elastic_shares(active, g_pstart, g_plist, pair_out, g_energy):
     """Each grain's share of the elastic energy of its listed pairs now, into
     ``g_energy[:, 1]`` [energy], summed in the order of the grain's list (the same numbers
     for any thread count). The rows must be those of the last force computation (every
@@ -243,7 +236,7 @@ def elastic_shares(active, g_pstart, g_plist, pair_kind, pair_out, g_energy):
             for k in range(g_pstart[g], g_pstart[g + 1]):
                 e = g_plist[k]
                 p = e if e >= 0 else -e - 1
-                elastic += _share(pair_kind, p) * pair_out[p, 5]
+                elastic += pair_out[p, 5]
         g_energy[g, 1] = elastic
 
 
@@ -342,8 +335,8 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
                 if post:
                     flag = _finish_step(g, compute_only, integrator, rotate, dt, gx, gy,
                                         gear_coef, pos, ang, vel, omg, acc, alp, inv_mass,
-                                        inv_inertia, gear, g_pstart, g_plist, pair_kind,
-                                        pair_out, g_energy)
+                                        inv_inertia, gear, g_pstart, g_plist, pair_out,
+                                        g_energy)
                     if flag != 0:
                         g_flag[g] = flag
                         flagged += 1
@@ -370,8 +363,8 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
                     if active[g]:
                         flag = _finish_step(g, compute_only, integrator, rotate, dt, gx, gy,
                                             gear_coef, pos, ang, vel, omg, acc, alp, inv_mass,
-                                            inv_inertia, gear, g_pstart, g_plist, pair_kind,
-                                            pair_out, g_energy)
+                                            inv_inertia, gear, g_pstart, g_plist, pair_out,
+                                            g_energy)
                         if flag != 0:
                             g_flag[g] = flag
                             flagged += 1
@@ -398,7 +391,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
                 diag[3] = done
                 code = g_flag[g]
                 if code == OVERLAP:
-                    ledger[2] = _sum_pairs(g, g_pstart, g_plist, pair_kind, pair_out)[3]
+                    ledger[2] = _sum_pairs(g, g_pstart, g_plist, pair_out)[3]
                     # the partner with the deepest overlap, for the message
                     best = 0.0
                     for k in range(g_pstart[g], g_pstart[g + 1]):

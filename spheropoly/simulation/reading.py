@@ -109,8 +109,8 @@ class StateReading:
         pot = -float((self._mass[a] * (self._pos[a] @ self.gravity)).sum())
         # each grain's share of its pairs' elastic energy (from the last force computation's
         # rows, in list order), then summed exactly rounded: any order, one result
-        elastic_shares(self._active, self._g_pstart, self._g_plist, self._pair_kind,
-                       self._pair_out, self._g_energy)
+        elastic_shares(self._active, self._g_pstart, self._g_plist, self._pair_out,
+                       self._g_energy)
         elastic = math.fsum(self._g_energy[:, 1])
         dissipated = self._dissipated()
         return {"kinetic": kin, "rotational": rot, "elastic": elastic, "potential": pot,
