@@ -228,3 +228,25 @@ def test_a_malformed_header_is_refused_in_one_line(silo, root):
     with pytest.raises(CheckpointError) as err:
         checkpoint.loads(data, "test", source="bad.npz")
     assert str(err.value).startswith("bad.npz: ") and "\n" not in str(err.value)
+
+
+def test_a_state_saved_with_whole_pair_energies_in_its_rows_loads_with_its_energies(silo):
+    """States saved before the pair rows held each grain's share of a pair's energies (half
+    of a grain–grain pair's, kernels.contact.pair_forces) held the whole: loaded, a
+    grain–grain pair's are halved, so energy() before the next step is the saved one."""
+    sim = silo.sim
+    saved = sim.energy()
+    assert saved["elastic"] > 0.0
+    state = dict(sim.__dict__)
+    del state["_pair_rows"]
+    rows = kernel(sim).pair_out.copy()
+    n = int(kernel(sim).counts[0])
+    grain = kernel(sim).pair_kind[:n] == 0
+    assert grain.sum() > 10 and (~grain).sum() > 0  # grain pairs and wall pairs
+    rows[:n, 4:6][grain] *= 2.0  # the earlier layout: the whole pair's energies
+    state["_pair_out"] = rows
+    state["_g_energy"] = kernel(sim).g_energy.copy()
+    old = sp.Simulation.__new__(sp.Simulation)
+    old.__setstate__(state)
+    assert old.energy()["elastic"] == saved["elastic"]
+    assert old.energy()["dissipated"] == saved["dissipated"]

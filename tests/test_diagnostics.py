@@ -70,7 +70,7 @@ def test_list_overflow_grows_lists_and_keeps_the_result():
         sim.ensure_built()
         if capacity:
             sim._alloc_lists(len(kernel(sim).pos), pairs=4, features=4)
-            sim._call(0, compute_only=True)
+            sim._call(0, compute_only=True)  # (the kernel call alone: its overflow left)
         sim.run(until=0.3)
         return np.column_stack([sim.positions, sim.velocities, sim.omegas]), \
             len(kernel(sim).pair_i)
@@ -79,6 +79,28 @@ def test_list_overflow_grows_lists_and_keeps_the_result():
     plain, _ = run(False)
     assert capacity > 4
     assert np.array_equal(grown, plain)
+
+
+def test_a_force_recomputation_grows_lists_too_small_for_the_scene():
+    # refresh() (after place(), a wall switched, grains taken out) and the build compute the
+    # lists and forces without a step: lists too small for the scene must grow there as in a
+    # step, not leave the forces of the pairs that fitted
+    def pile(shrink):
+        sim = sp.Simulation(model=MODEL, gravity=(0.0, -9.81))
+        for k in range(30):
+            sim.add_grain(DISK, (0.99 * (k % 6), 0.99 * (k // 6) + 0.5))
+        sim.add_wall((-1, 0.005), (7, 0.005))
+        sim.ensure_built()
+        if shrink:
+            sim._alloc_lists(len(kernel(sim).pos), pairs=4, features=4)
+            sim.refresh()
+        return sim
+
+    small, plain = pile(True), pile(False)
+    assert plain.contact_count() > 40
+    assert small.contact_count() == plain.contact_count()
+    assert len(kernel(small).pair_i) > 4
+    np.testing.assert_array_equal(kernel(small).acc, kernel(plain).acc)
 
 
 def test_bad_model_and_arguments():

@@ -2,7 +2,8 @@
 
 A polygon's or pill's core vertices are kept in its body frame (the packed shapes'
 ``vertices``); each grain carries its frame (cos θ, sin θ, θ it belongs to), turned step by
-step (:func:`rotation`). The force kernel works out the world vertices its listed features
+step for polygons and pills (:func:`rotation`; a disk's one vertex is its centre, its frame
+unused). The force kernel works out the world vertices its listed features
 touch (:func:`world`); the list build writes every grain's into ``wv`` for its own search
 (:func:`write_world_vertices`), with the same sums, so the two agree to the bit. Writing and
 re-reading every vertex of every grain each step was two thirds of a settled cow pile's

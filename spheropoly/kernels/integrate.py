@@ -2,8 +2,8 @@
 
 One step, in order:
   1. per grain (parallel): integrator's pre-force update (Verlet: half kick + drift; Euler:
-     kick + drift; Gear: predict), world vertices, displacement since the last list build,
-     crossing of the exit line, domain check;
+     kick + drift; Gear: predict), a polygon's or pill's frame (kernels/frames.py),
+     displacement since the last list build, crossing of the exit line, domain check;
   2. serial: record exit events in grain order, rebuild lists if some pair may have closed
      its gap (the two smallest slacks h_i − displacement_i sum below zero, or a grain moved
      more than the 2 h_i of its wall pairs; see kernels.broadphase), stop on a flagged grain;

@@ -161,8 +161,8 @@ class SceneBuilding(StartChecks, KernelArrays):
                                           np.zeros(n - old_n, dtype=np.int8)])
         counts = self._packed.counts[shape_of]
         self._gvoff = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
-        # world-frame core vertices: a polygon's are current after every step; a disk's one
-        # vertex (its centre) only at list builds and refreshes (kernels.integrate)
+        # world-frame core vertices, current at list builds and refreshes only: between
+        # builds the force kernel works out the vertices it needs (kernels/frames.py)
         self._wv = np.zeros((int(counts.sum()), 2))
         self._edge_inv_len2 = _edge_inverse_squared_lengths(self._packed)
         w = self._walls
@@ -238,7 +238,7 @@ class SceneBuilding(StartChecks, KernelArrays):
             self._alloc_events(max(64, n))
         self._gear = np.zeros((n, 6, 3))
         self._built = True
-        self._call(0, compute_only=True)
+        self._compute_forces()
         self._check_cores_across_walls()  # first: it names the wall and where the grain is
         self._check_initial_overlaps()
         if self.integrator == "gear5":

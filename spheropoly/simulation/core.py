@@ -107,6 +107,9 @@ class Simulation(SceneBuilding, Stepping, StateReading, LoadedStateCheck):
         self._built = False
         self._exit = None  # (y, enabled)
         self.timings = {"kernel_seconds": 0.0, "steps": 0, "particle_steps": 0}
+        # the layout of the pair rows' energy columns (kernels.contact.pair_forces): 2 = each
+        # grain's share; states saved before hold a grain–grain pair's whole energies
+        self._pair_rows = 2
 
     def __setstate__(self, state):
         # states saved before the kernel arrays were private (a leading underscore)
@@ -130,6 +133,14 @@ class Simulation(SceneBuilding, Stepping, StateReading, LoadedStateCheck):
             pair_damping(int(self._counts[0]), self._pair_i, self._pair_j, self._pair_kind,
                          self._inv_mass, self.model.params(), self.wall_model.params(),
                          self._pair_gamma)
+        if "_pair_rows" not in state:
+            # before the rows held each grain's share: halve a grain–grain pair's energies
+            # (read by energy() until the next force computation rewrites them)
+            if state.get("_built"):
+                n_pairs = int(self._counts[0])
+                grain = self._pair_kind[:n_pairs] == 0
+                self._pair_out[:n_pairs, 4:6][grain] *= 0.5
+            self._pair_rows = 2
 
 
 # checkpoints (and pickles) name the class where users import it, whichever module holds its code

@@ -93,10 +93,21 @@ class Stepping:
         tally = R.Tally(ledger=self._ledger, g_energy=self._g_energy, diag=self._diag)
         return grains, shapes, walls, laws, lists, self._staging, work, exits, tally
 
+    def _compute_forces(self):
+        """Lists and forces of the current state without a step (a compute-only kernel call):
+        lists too small for the scene are grown and the call made again, as in a step; a grain
+        outside the domain raises. Returns the kernel's code (an overlap too deep is left to
+        the caller: the build's checks name it)."""
+        while True:
+            _, code = self._call(0, compute_only=True)
+            if code not in (K.LIST_OVERFLOW, K.OUT_OF_DOMAIN):
+                return code
+            self._handle_stop(code)  # grows the lists, or raises
+
     def refresh(self):
         """Rebuild lists and forces for the current state (after the scene changed)."""
         self.ensure_built()
-        self._call(0, compute_only=True)
+        self._compute_forces()
         if self.integrator == "gear5":
             K.init_gear(self._gear, self._pos, self._ang, self._vel, self._omg, self._acc, self._alp,
                         self.dt)
