@@ -17,10 +17,10 @@ figure), and the median of ``--repeats`` timings is reported.
 
 Scenes (``spheropoly.bench.settle_scene``, the benchmark scene): disks on their loose lattice
 before the fall ("falling": no contacts), the same disks settled, and settled piles of rounded
-squares and cows of equal area (the cow / square ratio of the kernel issue), and the main
-job's silo (200 disks, its own size) two time units after it opened (clogged, usually) and
-0.25 after (flowing). One thread runs the
-serial twins of the parallel kernels (kernels/serial.py), as every one-thread simulation does.
+squares and cows of equal area (the cow / square ratio of the kernel issue) and of rounded
+hexagons (the benchmark scene's), and the main job's silo (200 disks, its own size) two time
+units after it opened (clogged, usually) and 0.25 after (flowing). One thread runs the serial
+twins of the parallel kernels (kernels/serial.py), as every one-thread simulation does.
 
 Writes ``OUT.json`` and ``OUT.md``.
 """
@@ -112,7 +112,7 @@ def split(sim, threads, steps, repeats):
 
 
 SCENES = ("falling disks", "settled disk", "settled rounded square", "settled cow",
-          "opened silo", "flowing silo")
+          "settled hexagon", "opened silo", "flowing silo")
 
 
 def opened_silo(recycles=40):
@@ -146,7 +146,8 @@ def scenes(grains, only=SCENES):
     # the report's square (docs/benchmarks.md, scaling); the benchmark scene's cow
     square = dict((name, shape) for name, shape, _ in cow_and_square())["square"]
     kinds = {"falling disks": "disk", "settled disk": "disk",
-             "settled rounded square": square, "settled cow": "cow"}
+             "settled rounded square": square, "settled cow": "cow",
+             "settled hexagon": "hexagon"}
     for name in only:
         if name in ("opened silo", "flowing silo"):  # their own size: the main job's
             yield name, opened_silo(40 if name == "opened silo" else 5)
@@ -165,7 +166,7 @@ def main(argv=None):
     parser.add_argument("--threads", type=int, action="append",
                         help="this numba thread count only (repeatable); default: 1 and 2")
     parser.add_argument("--only", action="append", choices=SCENES,
-                        help="this scene only (repeatable); default: all four")
+                        help="this scene only (repeatable); default: all")
     parser.add_argument("--out", default=str(Path(__file__).with_name("step_split")))
     args = parser.parse_args(argv)
     warm = settle_scene("disk", n=100, threads=1)
