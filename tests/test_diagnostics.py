@@ -58,18 +58,26 @@ def test_leaving_the_domain_stops_with_a_diagnosis():
         sim.run(until=2.0)
 
 
+def _rows_on_a_floor(model, spacing, floor, shrink):
+    """30 disks in rows of 6, ``spacing`` apart [length], over a wall at height ``floor``;
+    built, and with ``shrink`` its lists cut to 4 pairs and 4 features (far too few)."""
+    sim = sp.Simulation(model=model, gravity=(0.0, -9.81))
+    for k in range(30):
+        sim.add_grain(DISK, (spacing * (k % 6), spacing * (k // 6) + 0.5))
+    sim.add_wall((-1, floor), (7, floor))
+    sim.ensure_built()
+    if shrink:
+        sim._alloc_lists(len(kernel(sim).pos), pairs=4, features=4)
+    return sim
+
+
 def test_list_overflow_grows_lists_and_keeps_the_result():
     friction = sp.ContactModel(normal="spring-dashpot", tangential="cundall-strack", kn=1e5,
                                restitution=0.5, mu=0.5)
 
     def run(capacity):
-        sim = sp.Simulation(model=friction, gravity=(0.0, -9.81))
-        for k in range(30):
-            sim.add_grain(DISK, (1.01 * (k % 6), 1.01 * (k // 6) + 0.5))
-        sim.add_wall((-1, 0), (7, 0))
-        sim.ensure_built()
+        sim = _rows_on_a_floor(friction, 1.01, 0.0, capacity)
         if capacity:
-            sim._alloc_lists(len(kernel(sim).pos), pairs=4, features=4)
             sim._call(0, compute_only=True)  # (the kernel call alone: its overflow left)
         sim.run(until=0.3)
         return np.column_stack([sim.positions, sim.velocities, sim.omegas]), \
@@ -86,13 +94,8 @@ def test_a_force_recomputation_grows_lists_too_small_for_the_scene():
     # lists and forces without a step: lists too small for the scene must grow there as in a
     # step, not leave the forces of the pairs that fitted
     def pile(shrink):
-        sim = sp.Simulation(model=MODEL, gravity=(0.0, -9.81))
-        for k in range(30):
-            sim.add_grain(DISK, (0.99 * (k % 6), 0.99 * (k // 6) + 0.5))
-        sim.add_wall((-1, 0.005), (7, 0.005))
-        sim.ensure_built()
+        sim = _rows_on_a_floor(MODEL, 0.99, 0.005, shrink)  # in contact: rows and floor
         if shrink:
-            sim._alloc_lists(len(kernel(sim).pos), pairs=4, features=4)
             sim.refresh()
         return sim
 
