@@ -40,7 +40,7 @@ def kernel(sim):
 def world_vertices(sim):
     """Every grain's core vertices in the world frame now [length], rows in the order of the
     kernel array ``wv`` (grain g's from ``gvoff[g]``), worked out as the force kernel works
-    them out (kernels/contact.py ``_world``: the body-frame vertices turned by the grain's
+    them out (kernels/frames.py ``world``: the body-frame vertices turned by the grain's
     frame ``g_rot`` and moved to its centre, the same sums in the same order, so the same
     bits). ``wv`` itself holds them as of the last list build."""
     k = kernel(sim)

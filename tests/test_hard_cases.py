@@ -83,7 +83,7 @@ def test_a_stop_leaves_the_state_of_its_step_on_both_kernels():
         assert sim.serial_kernels() is twins
         with pytest.raises(SimulationError, match=r"core of grain 0 crossed wall 0"):
             sim.run(until=1.0)
-        bottom = float(world_vertices(sim)[:4, 1].min())  # just crossed: within one step's travel
+        bottom = float(world_vertices(sim)[:4, 1].min())  # just crossed: within a step's travel
         assert -abs(sim.velocities[0, 1]) * sim.dt * 1.01 < bottom < 0.0
         before = _square_stack(1e4, threads=1 if twins else 2)
         before.serial_twins = twins

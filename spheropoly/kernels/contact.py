@@ -270,8 +270,8 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
     dissipated this step and of the stored energy — half of a grain–grain pair's, all of a
     grain–wall pair's, so that each grain sums its rows without looking up the pair's kind —,
     worst δ / allowed δ — or CORE_CROSSING if the cores cross —, number of active contacts)
-    [force, force, force·length, force·length, energy, energy, -, -]. Body j receives −F. ``f_spring`` ``[F, 2]``: per feature the tangential spring [length] and the
-    entry codes of the vertex pairs it hosts (3 bits per end; see the module docstring).
+    [force, force, force·length, force·length, energy, energy, -, -]. Body j receives −F.
+    ``f_spring`` ``[F, 2]``: per feature the tangential spring [length] and the entry codes of the vertex pairs it hosts (3 bits per end; see the module docstring).
     ``e_inv2``: 1/|E|² of each packed core edge [1/length²] (saves a division per feature).
     ``wall_rows``: float64 ``[W, 5]`` rows (x_a, y_a, x_b, y_b, radius) [length].
     ``consts`` = (Δt of the laws [time], max_overlap_fraction [-], slack added to the
@@ -336,8 +336,9 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
         si = shape_of[i]
         ni = s_cnt[si]
         ri = s_rad[si]
+        eoffi = s_off[si]
         # the grain's frame for its world vertices (kernels.frames.world)
-        fri = (s_off[si], xi, yi, g_rot[i, 0], g_rot[i, 1])
+        fri = (eoffi, xi, yi, g_rot[i, 0], g_rot[i, 1])
         if kind == KIND_GRAIN:
             xj = pos[j, 0]
             yj = pos[j, 1]
@@ -376,7 +377,6 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
         # distance test can run first, branch-free (selects, a clamp); only the few features
         # within reach go on to the exact closest point and the counting rule below
         lean = kind == KIND_GRAIN and ni >= 2 and nj >= 2
-        eoffi = s_off[si]
         reach2 = (ri + rj) * (ri + rj)
         crossed = False
         for f in range(f_first, f_end):

@@ -92,9 +92,6 @@ def world_vertices(g, pos, ang, g_rot, exact, shape_of, gvoff, sv, s_off, s_cnt,
     (:func:`rotation`): for a scene that changed (a step keeps only the frames; the list
     build writes ``wv``: :func:`write_world_vertices`)."""
     s = shape_of[g]
-    if s_cnt[s] == 1:  # a disk: its one vertex is its centre, no trigonometry
-        wv[gvoff[g], 0] = pos[g, 0]
-        wv[gvoff[g], 1] = pos[g, 1]
-        return
-    c, sn = rotation(g, ang, g_rot, exact)
+    # a disk's one vertex is its centre: no frame to compute (write_world_vertices)
+    c, sn = (1.0, 0.0) if s_cnt[s] == 1 else rotation(g, ang, g_rot, exact)
     write_world_vertices(sv, (s_off[s], pos[g, 0], pos[g, 1], c, sn), s_cnt[s], wv, gvoff[g])

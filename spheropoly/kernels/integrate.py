@@ -207,7 +207,7 @@ def _start_step(g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, 
             omg[g] = gear[g, 1, 2] / dt
     s = shape_of[g]
     # the frame only, not the world vertices: the force kernel turns the few vertices its
-    # features touch (kernels.contact._world) and the list build writes ``wv`` for its own
+    # features touch (kernels.frames.world) and the list build writes ``wv`` for its own
     # use (settled pile of 1000 cows, 56 vertices each: the per-grain passes spent two
     # thirds of their time writing them); a disk has no frame to keep
     if s_cnt[s] > 1:
@@ -464,7 +464,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
             for g in range(n):
                 if active[g]:  # the scene changed: frames straight from the angles
                     world_vertices(g, pos, ang, g_rot, True, shape_of, gvoff, sv, s_off, s_cnt,
-                                    wv)
+                                   wv)
             need_rebuild = True
         if need_rebuild:
             nf_old = counts[1]
