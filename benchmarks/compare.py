@@ -21,6 +21,12 @@ three after it in both runs of benchmarks/sittings/2026-12-22-amd-4/compare_fuse
 whichever the version. So a decoy copy of the first version is imported, built and warmed up
 before the timed copies, and never timed (``--no-decoy`` leaves it out).
 
+``--scene gas`` times benchmarks/peers' hexagon gas instead (1024 rounded hexagons at
+φ = 0.6, no gravity, no friction: benchmarks/peers/lammps_hexagons.py, the scene of the
+hexagon target against LAMMPS; built with each copy's own package): few contacts, rebuilds,
+the per-grain passes and the skip of apart features. Its "drop and settle" is the first
+``--duration`` time units of the gas.
+
 Printed per version: the time of the drop and settle to ``--duration`` (kernel loop only; a
 warm-up run compiles first), then the step time of ``--chunks`` chunks of the settled pile:
 median [µs per step], particle-steps/s, and the median of the chunk-by-chunk time ratios to
@@ -70,6 +76,33 @@ def _package_copy(version, label, scratch):
     return parent
 
 
+def _gas(package):
+    """benchmarks/peers' hexagon gas built with ``package`` (a copy of spheropoly)."""
+    sys.path.insert(0, str(REPO / "benchmarks" / "peers"))
+    import lammps_hexagons as gas
+
+    sides = gas.SIDE
+    shape = package.shapes.regular_polygon(6, 1.0, gas.ROUNDING)
+    shape = shape.scaled(1.0 / shape.equivalent_diameter)
+    zeta = package.model.damping_ratio_for_restitution(gas.E_REF)
+    n = sides * sides
+    box = (n * shape.area / gas.PHI) ** 0.5
+    rng = np.random.default_rng(0)
+    ij = np.stack(np.meshgrid(np.arange(sides), np.arange(sides), indexing="ij"), -1)
+    vel = rng.normal(0.0, gas.SIGMA_V, (n, 2))
+    vel -= vel.mean(0)
+    model = package.ContactModel(normal="spring-dashpot", tangential="none", kn=gas.KN,
+                                 gamma_n=2 * zeta * (0.5 * shape.area * gas.KN) ** 0.5)
+    sim = package.Simulation(model=model, gravity=(0.0, 0.0), dt="auto",
+                             domain=((-1.0, -1.0), (box + 1.0, box + 1.0)))
+    sim.add_grains(shape, (ij.reshape(-1, 2) + 0.5) * box / sides,
+                   angles=rng.uniform(0, 2 * np.pi, n), velocities=vel)
+    for a, b in (((0, 0), (box, 0)), ((box, 0), (box, box)), ((box, box), (0, box)),
+                 ((0, box), (0, 0))):
+        sim.add_wall(a, b)
+    return sim
+
+
 def _lap(sims, k):
     """Advance every simulation by CHUNK steps, in an order rotated by ``k``; their times [s]."""
     took = np.zeros(len(sims))
@@ -86,6 +119,9 @@ def main(argv=None):
                     "one revision alone is compared with the working tree")
     ap.add_argument("--shape", default="hexagon", help="disk, hexagon or cow")
     ap.add_argument("--grains", type=int, default=2000)
+    ap.add_argument("--scene", choices=("settled", "gas"), default="settled",
+                    help="the benchmark scene dropped and settled (default), or the peers' "
+                         "hexagon gas (see above; --shape and --grains do not apply)")
     ap.add_argument("--duration", type=float, default=8.0, help="simulated time of the drop")
     ap.add_argument("--chunks", type=int, default=30, help="chunks of 500 settled steps")
     ap.add_argument("--same-dt", action="store_true",
@@ -105,11 +141,20 @@ def main(argv=None):
             parent = _package_copy(versions[v], label, scratch)
             sys.path.insert(0, str(parent))
             bench = importlib.import_module(label + ".bench")
+            if args.scene == "gas":
+                package = importlib.import_module(label)
+                importlib.import_module(label + ".shapes")
+                importlib.import_module(label + ".model")
+
+                def make():
+                    return _gas(package)
+            else:
+                def make():
+                    return bench.settle_scene(args.shape, n=args.grains)
             # compile or load, not timed: at the timed size, since the size picks the
             # kernels (below simulation.reading.SERIAL_BELOW grains the serial twins)
-            bench.settle_scene(args.shape, n=args.grains).run(steps=20)
-            (decoy if place == "decoy" else sims).append(bench.settle_scene(args.shape,
-                                                                            n=args.grains))
+            make().run(steps=20)
+            (decoy if place == "decoy" else sims).append(make())
             if place == "decoy":
                 decoy[0].run(steps=CHUNK)
         if args.same_dt:  # versions whose Δt = auto differs: compare the kernels at one Δt
@@ -123,7 +168,9 @@ def main(argv=None):
             laps += 1
         per_step = np.array([_lap(sims, laps + k) for k in range(args.chunks)]).T / CHUNK
     settle_steps = laps * CHUNK
-    print(f"{args.shape}, {args.grains} grains: drop and settle {settle_steps} steps, then "
+    what = ("hexagon gas, 1024 grains" if args.scene == "gas"
+            else f"{args.shape}, {args.grains} grains")
+    print(f"{what}: drop and settle {settle_steps} steps, then "
           f"{args.chunks} × {CHUNK} settled steps; two copies of each version, mirrored order")
     print("| version | place | settle [s] | ratio | settled step [µs] | particle-steps/s | "
           "ratio | same trajectory as the first |")
@@ -134,7 +181,7 @@ def main(argv=None):
         same = np.array_equal(sims[0].positions, sims[a].positions)
         step = float(np.median(per_step[a]))
         print(f"| {versions[v]} | {a} | {settle[a]:.2f} | {settle_ratio[a]:.3f} | "
-              f"{step * 1e6:.1f} | {args.grains / step:.3g} | {ratio[a]:.3f} | "
+              f"{step * 1e6:.1f} | {len(sims[a].positions) / step:.3g} | {ratio[a]:.3f} | "
               f"{'yes' if same else 'no'} |")
     print("mean of the two copies, relative to the first version's:")
     base = [a for a, v in enumerate(order) if v == 0]

@@ -11,6 +11,7 @@ one file.
 
 import numpy as np
 
+from spheropoly.kernels.frames import frame_now
 from spheropoly.simulation.arrays import PRIVATE
 
 
@@ -41,8 +42,9 @@ def world_vertices(sim):
     """Every grain's core vertices in the world frame now [length], rows in the order of the
     kernel array ``wv`` (grain g's from ``gvoff[g]``), worked out as the force kernel works
     them out (kernels/frames.py ``world``: the body-frame vertices turned by the grain's
-    frame ``g_rot`` and moved to its centre, the same sums in the same order, so the same
-    bits). ``wv`` itself holds them as of the last list build."""
+    frame now — its stored frame ``g_rot`` turned to its angle, ``frame_now`` — and moved to
+    its centre, the same sums in the same order, so the same bits). ``wv`` itself holds them
+    as of the last list build."""
     k = kernel(sim)
     shape_of = sim.shape_of
     counts = k.packed.counts[shape_of]
@@ -50,6 +52,7 @@ def world_vertices(sim):
     row = np.arange(len(grain)) - np.repeat(k.gvoff, counts)  # vertex index within its grain
     body = k.packed.vertices[k.packed.offsets[shape_of][grain] + row]
     x, y = k.pos[grain, 0], k.pos[grain, 1]
-    c, s = k.g_rot[grain, 0], k.g_rot[grain, 1]
+    now = np.array([frame_now(g, k.ang, k.g_rot) for g in range(len(shape_of))])
+    c, s = now[grain, 0], now[grain, 1]
     return np.column_stack([x + c * body[:, 0] - s * body[:, 1],
                             y + s * body[:, 0] + c * body[:, 1]])

@@ -211,11 +211,13 @@ def test_same_input_same_trajectory_bitwise_for_any_thread_count(monkeypatch):
 
 @pytest.mark.parametrize("omega", [3.0, -250.0, 500.0])
 def test_turned_frame_follows_the_angle(omega):
-    """The force kernel's vertices are made from a frame turned step by step (no sincos per
-    step, Taylor cos/sin of Δθ plus renormalisation; turns of 0.03 rad or more exact: the
+    """The force kernel's vertices are made from a stored frame turned to the angle now
+    (kernels/frames.py: no sincos per step; Taylor cos/sin of θ − θ_f; the stored frame
+    turned the same way plus renormalisation once the grain has turned REFRESH = 0.02 rad —
+    every 67th step at ω = 3, every step at ω = −250 —; turns of 0.03 rad or more exact: the
     last case). After 20 000 steps of free spin its vertices must match the shape at the
-    integrated angle to ~1e-13 of its size — the rounding of θ itself — and the frame must
-    stay of unit length."""
+    integrated angle to ~1e-13 of its size — the rounding of θ itself — and the stored frame
+    must stay of unit length."""
     sim = sp.Simulation(model=sp.ContactModel(normal="spring", tangential="none", kn=1e4),
                         gravity=(0.0, 0.0), dt=1e-4)
     shape = sp.shapes.regular_polygon(5, 0.2, 0.5)  # round: 0.05 rad per step is allowed

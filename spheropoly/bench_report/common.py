@@ -68,10 +68,12 @@ class Sizes:
 
 
 FULL = Sizes()
+# cow_flow_time: steady_flow wants 40 exits after the start-up cut; 3 time units gave ~63
+# exits, and a cut of more than 23 then left no rate (a 56-vertex cow, once)
 SMOKE = Sizes(factors=(0.25, 0.5, 1.0, 2.0, 4.0), phases=2, gas_grid=(3, 3), gas_time=1.0,
               order_steps=600, order_seeds=3,
               kns=(1e4, 1e5), flow_grains=100, flow_time=4.0,
-              vertex_counts=(8, 56), cow_pile=100, cow_silo_grains=100, cow_flow_time=3.0,
+              vertex_counts=(8, 56), cow_pile=100, cow_silo_grains=100, cow_flow_time=5.0,
               campaign_points=((1.0, 3e4), (2.0, 3e4), (1.0, 1e4)), campaign_clogs=2,
               campaign_time=15.0, sleep_point=None,
               scaling_n=(1000, 4000), shape_n=200, timed_steps=150, repeats=2, smoke=True)

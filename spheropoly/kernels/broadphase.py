@@ -26,7 +26,7 @@ import numba as nb
 import numpy as np
 
 from .contact import KIND_GRAIN, KIND_WALL
-from .frames import write_world_vertices
+from .frames import frame_now, write_world_vertices
 from .options import INNER
 
 OK = 0
@@ -258,11 +258,11 @@ def _segments_meet_box(a, b, lo, hi):
 
 
 @nb.njit(**INNER)
-def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvoff, wv, s_cnt,
-                 s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head,
-                 cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key,
-                 f_gap, cap_p, cap_f, vbuf, ebuf, partners, grid_meta, grid_start, grid_cells,
-                 grid_edges):
+def _grain_lists(i, write, pair_base, f_base, pos, ang, g_rot, active, shape_of, gvoff, wv,
+                 s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+                 cell_head, cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
+                 f_e, f_key, f_gap, cap_p, cap_f, vbuf, ebuf, partners, grid_meta, grid_start,
+                 grid_cells, grid_edges):
     """Pairs (i, j > i) and walls of grain i with their features, in key order.
 
     With ``write`` false only counts; with ``write`` true fills the lists from the given
@@ -312,10 +312,8 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
     cap_pairs = cap_p if write else 0
     nf = f_base
     np_ = 0
-    # the body-frame rotation (the one the world vertices were made with) is needed only to
-    # look up a polygon's edge grid
-    ci = g_rot[i, 0] if s_cnt[si] >= 3 else 1.0
-    sn_i = g_rot[i, 1] if s_cnt[si] >= 3 else 0.0
+    # the frame the world vertices were made with, only to look up a polygon's edge grid
+    ci, sn_i = frame_now(i, ang, g_rot) if s_cnt[si] >= 3 else (1.0, 0.0)
     for a in range(m):
         j = partners[a]
         sj = shape_of[j]
@@ -336,8 +334,7 @@ def _grain_lists(i, write, pair_base, f_base, pos, g_rot, active, shape_of, gvof
             np_ += 1
             continue
         skin = hi + g_skin[j]  # this pair's gap
-        cj = g_rot[j, 0] if s_cnt[sj] >= 3 else 1.0
-        sn_j = g_rot[j, 1] if s_cnt[sj] >= 3 else 0.0
+        cj, sn_j = frame_now(j, ang, g_rot) if s_cnt[sj] >= 3 else (1.0, 0.0)
         nf = _add_features(i, j, j, grain_kind, side0, gvoff[i], s_cnt[si], ri, gvoff[j],
                            s_cnt[sj], s_rad[sj], pos[j, 0], pos[j, 1], s_bound[sj], xi, yi,
                            bi, wv, wall_a, wall_b, skin, f_side, f_v, f_e, f_key, f_gap, nf, cap,
@@ -439,9 +436,10 @@ def rebuild(grains, shapes, walls, lists, staging, n_old):
         speed = (math.sqrt(vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
                  + abs(omg[i]) * (s_bound[s] - s_rad[s]))
         g_skin[i] = min(h_hi, max(h_lo, speed * horizon, g_disp[i]))
-        # world vertices are written here only, for this search (kernels/frames.py)
-        write_world_vertices(sv, (s_off[s], pos[i, 0], pos[i, 1], g_rot[i, 0], g_rot[i, 1]),
-                             s_cnt[s], wv, gvoff[i])
+        # the world vertices now (kernels.frames.frame_now: nothing stored, so the frames
+        # and the trajectory do not depend on when lists are built), for this search only
+        c, sn = (1.0, 0.0) if s_cnt[s] == 1 else frame_now(i, ang, g_rot)
+        write_world_vertices(sv, (s_off[s], pos[i, 0], pos[i, 1], c, sn), s_cnt[s], wv, gvoff[i])
     for cx in range(ncx):
         for cy in range(ncy):
             cell_head[cx, cy] = -1
@@ -481,15 +479,16 @@ def rebuild(grains, shapes, walls, lists, staging, n_old):
         t = nb.get_thread_id()
         if staged:
             np_i, nf_i = _grain_lists(
-                np.int64(i), yes, g_count[4, i], g_count[5, i], pos, g_rot, active, shape_of,
-                gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+                np.int64(i), yes, g_count[4, i], g_count[5, i], pos, ang, g_rot, active,
+                shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on,
+                xmin, ymin, cell,
                 cell_head, cell_next, g_skin, t_pi, t_pj, t_pk, t_fs, t_side, t_v, t_e, t_key,
                 t_gap, g_count[4, i + 1], g_count[5, i + 1], scratch[t, :maxv],
                 scratch[t, maxv:2 * maxv], scratch[t, 2 * maxv:], grid_meta, grid_start,
                 grid_cells, grid_edges)
         else:
             np_i, nf_i = _grain_lists(
-                np.int64(i), no, zero, zero, pos, g_rot, active, shape_of, gvoff, wv, s_cnt,
+                np.int64(i), no, zero, zero, pos, ang, g_rot, active, shape_of, gvoff, wv, s_cnt,
                 s_rad, s_bound,
                 wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell, cell_head, cell_next, g_skin,
                 pair_i, pair_j, pair_kind, f_start, f_side, f_v, f_e, f_key, f_gap, zero, zero,
@@ -536,8 +535,9 @@ def rebuild(grains, shapes, walls, lists, staging, n_old):
         else:
             t = nb.get_thread_id()
             _grain_lists(
-                np.int64(i), yes, g_count[0, i], g_count[1, i], pos, g_rot, active, shape_of,
-                gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on, xmin, ymin, cell,
+                np.int64(i), yes, g_count[0, i], g_count[1, i], pos, ang, g_rot, active,
+                shape_of, gvoff, wv, s_cnt, s_rad, s_bound, wall_a, wall_b, wall_r, wall_on,
+                xmin, ymin, cell,
                 cell_head, cell_next, g_skin, pair_i, pair_j, pair_kind, f_start, f_side, f_v,
                 f_e, f_key, f_gap, max_pairs, cap_f, scratch[t, :maxv], scratch[t, maxv:2 * maxv],
                 scratch[t, 2 * maxv:], grid_meta, grid_start, grid_cells, grid_edges)

@@ -34,6 +34,7 @@ import math
 import numba as nb
 
 from .laws import dissipated_energy, normal_force_damped, stored_energy, tangential_force
+from .frames import frame_now as _frame_now
 from .frames import world as _world
 from .options import INNER
 
@@ -294,7 +295,7 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
     f_start, f_side, f_v, f_e = lists.f_start, lists.f_side, lists.f_v, lists.f_e
     f_gap, f_spring, g_disp = lists.f_gap, lists.f_spring, lists.disp
     pos, vel, omg, g_rad = grains.pos, grains.vel, grains.omg, grains.rad
-    shape_of, g_rot, sv = grains.shape_of, grains.rot, shapes.vertices
+    shape_of, g_rot, ang, sv = grains.shape_of, grains.rot, grains.ang, shapes.vertices
     s_off, s_cnt, s_rad, e_inv2 = shapes.offsets, shapes.counts, shapes.radii, shapes.edge_inv_len2
     wall_rows = walls.rows
     law_gg, law_gw, normal_id, tangential_id = laws.grain, laws.wall, laws.normal, laws.tangential
@@ -337,8 +338,10 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
         ni = s_cnt[si]
         ri = s_rad[si]
         eoffi = s_off[si]
-        # the grain's frame for its world vertices (kernels.frames.world)
-        fri = (eoffi, xi, yi, g_rot[i, 0], g_rot[i, 1])
+        # the grain's frame now for its world vertices (kernels.frames: its stored frame
+        # turned, only for pairs whose features may touch)
+        ci, sni = _frame_now(i, ang, g_rot)
+        fri = (eoffi, xi, yi, ci, sni)
         if kind == KIND_GRAIN:
             xj = pos[j, 0]
             yj = pos[j, 1]
@@ -349,7 +352,8 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
             nj = s_cnt[sj]
             rj = s_rad[sj]
             eoffj = s_off[sj]
-            frj = (eoffj, xj, yj, g_rot[j, 0], g_rot[j, 1])
+            cj, snj = _frame_now(j, ang, g_rot)
+            frj = (eoffj, xj, yj, cj, snj)
             law = law_gg
         else:
             xj = 0.0

@@ -2,7 +2,8 @@
 
 One step, in order:
   1. per grain (parallel): integrator's pre-force update (Verlet: half kick + drift; Euler:
-     kick + drift; Gear: predict), a polygon's or pill's frame (kernels/frames.py),
+     kick + drift; Gear: predict), a polygon's or pill's stored frame once it has turned
+     kernels.frames.REFRESH from it,
      displacement since the last list build, crossing of the exit line, domain check;
   2. serial: record exit events in grain order, rebuild lists if some pair may have closed
      its gap (the two smallest slacks h_i − displacement_i sum below zero, or a grain moved
@@ -43,7 +44,7 @@ import numpy as np
 from .broadphase import OK as REBUILD_OK
 from .broadphase import rebuild
 from .contact import pair_forces
-from .frames import rotation, world_vertices
+from .frames import REFRESH, rotation, world_vertices
 from .pair_loop import all_pair_forces, pair_damping
 
 VERLET = 0
@@ -166,10 +167,10 @@ def _start_step(g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, 
                 shape_of, s_cnt, s_rad, s_bound, pos_ref, ang_ref, g_disp, g_skin,
                 exit_enabled, exit_y, exited, g_cross):
     """Grain g's pre-force update (Verlet: half kick + drift; Euler: kick + drift; Gear:
-    predict), its frame (kernels.frames.rotation), its largest displacement since the last
-    list build, and the crossing of the exit line (the fraction of the step at which it crossed,
-    into ``g_cross[g]``). Returns its slack h_g − displacement [length] and whether it
-    crossed."""
+    predict), its stored frame once it has turned far enough (kernels.frames), its largest
+    displacement since the last list build, and the crossing of the exit line (the fraction
+    of the step at which it crossed, into ``g_cross[g]``). Returns its slack
+    h_g − displacement [length] and whether it crossed."""
     half = 0.5 * dt
     y_old = pos[g, 1]
     if integrator == VERLET:
@@ -206,11 +207,12 @@ def _start_step(g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, 
             ang[g] = gear[g, 0, 2]
             omg[g] = gear[g, 1, 2] / dt
     s = shape_of[g]
-    # the frame only, not the world vertices: the force kernel turns the few vertices its
-    # features touch (kernels.frames.world) and the list build writes ``wv`` for its own
-    # use (settled pile of 1000 cows, 56 vertices each: the per-grain passes spent two
-    # thirds of their time writing them); a disk has no frame to keep
-    if s_cnt[s] > 1:
+    # no world vertices, and a new stored frame only once the grain has turned REFRESH from
+    # the stored one: the force kernel turns the stored frame for the few pairs whose
+    # features may touch (kernels.frames.frame_now) and the few vertices they touch
+    # (kernels.frames.world), the list build stores every frame and writes ``wv`` for its
+    # own use. A disk has no frame to keep
+    if s_cnt[s] > 1 and abs(ang[g] - g_rot[g, 2]) >= REFRESH:
         rotation(g, ang, g_rot, False)
     # the largest displacement of any point of the grain since the last build (kept as a
     # running maximum: the force kernel's skip of far features needs a bound that never
@@ -256,7 +258,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
     the thread count — and (written by :func:`elastic_shares`, not here) the elastic energy
     of its contacts; ``tally.diag`` receives (grain, other, pair, step) of a stop and
     ``tally.ledger[2]`` its value (overlap ratio or needed list size).
-    ``grains.rot``: each grain's frame (cos θ, sin θ, θ), see kernels.frames.rotation.
+    ``grains.rot``: each grain's stored frame (cos θ_f, sin θ_f, θ_f), see kernels.frames.
     ``run.disks_only``: every grain is a disk, so the pair loop takes the disk path without
     looking up shapes (kernels.contact.pair_forces; False takes the general dispatch, the
     same numbers: a check). ``run.threads``: the numba thread count of this call (the pair
