@@ -21,7 +21,6 @@ each); zeroed by :func:`reset` before each loop, outside it.
 """
 
 import numba as nb
-from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
@@ -42,7 +41,7 @@ def _fetch_add(typingctx, array, index):
         ary_type = signature.args[0]
         ary = context.make_array(ary_type)(context, builder, args[0])
         ptr = cgutils.get_item_pointer(context, builder, ary_type, ary, [args[1]])
-        return builder.atomic_rmw("add", ptr, ir.Constant(ir.IntType(64), 1), "monotonic")
+        return builder.atomic_rmw("add", ptr, context.get_constant(types.int64, 1), "monotonic")
 
     return sig, codegen
 
