@@ -46,7 +46,6 @@ from .broadphase import rebuild
 from .contact import pair_forces
 from .frames import REFRESH, rotation, world_vertices
 from .pair_loop import all_pair_forces, pair_damping
-from .tickets import SPACING, reset, take
 
 VERLET = 0
 GEAR5 = 1
@@ -66,12 +65,6 @@ EVENT_OVERFLOW = 5
 # more pairs that do not touch, and with one or two blocks (PAIR_BLOCK) there is little to
 # share. Each pair writes its own row: the result is the same either way
 SERIAL_PAIRS = 128
-
-# the per-grain pass's blocks of grains: GRAIN_BLOCKS_PER_THREAD per thread, handed out as the
-# threads get free (kernels/tickets.py), none smaller than GRAIN_BLOCK grains (an atomic
-# increment per block)
-GRAIN_BLOCK = 64
-GRAIN_BLOCKS_PER_THREAD = 8
 
 # the per-grain passes fused into one parallel region (kernels/serial.py's twin of advance
 # compiles with False: two plain loops)
@@ -293,7 +286,6 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
                                             lists.old_spring)
     counts, g_pstart, g_plist = lists.counts, lists.g_pstart, lists.g_plist
     pair_out, g_flag, g_cross = work.pair_out, work.g_flag, work.g_cross
-    tickets, reduced = work.tickets, work.reduced
     exit_y, exit_enabled, exited = exits.y, exits.enabled, exits.exited
     ev_time, ev_grain, ev_vel, ev_count = exits.time, exits.grain, exits.vel, exits.count
     ledger, g_energy, diag = tally.ledger, tally.g_energy, tally.diag
@@ -312,7 +304,6 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
     consts[1] = run.max_overlap_fraction
     consts[2] = 0.0 if run.skip_far else math.inf
     consts[3] = threads
-    workers = max(1, np.int64(threads))  # the per-grain pass's, one per thread
     consts[4] = 1.0 if run.disks_only else 0.0
     # the per-grain pass finishes the step whose forces were just computed (post) and starts
     # the next (pre) in one parallel region: each region costs a thread wake-up and join
@@ -337,64 +328,34 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
         crossings = 0
         flagged = 0
         if FUSED_PASS and (post or pre):
-            # one parallel region: each grain finished, then started; one worker per thread,
-            # blocks of grains handed out as the workers get free, each worker's own run of
-            # blocks first (kernels/tickets.py); the reductions per worker, summed after
-            size = max(GRAIN_BLOCK, -(-n // (GRAIN_BLOCKS_PER_THREAD * workers)))
-            per_run = -(-(-(-n // size)) // workers)  # blocks in each worker's run
-            reset(tickets, workers)
-            for w in nb.prange(workers):
-                w_moved = 0
-                w_beyond = 0
-                w_low = math.inf
-                w_crossings = 0
-                w_flagged = 0
-                for r in range(workers):
-                    run_ = w + r if w + r < workers else w + r - workers  # own run first
-                    while True:
-                        b = take(tickets, run_, per_run)
-                        if b < 0:
-                            break
-                        g0 = (np.int64(run_) * per_run + b) * size
-                        for g in range(g0, min(g0 + size, n)):
-                            if not active[g]:
-                                if pre:
-                                    g_disp[g] = 0.0
-                                continue
-                            if post:
-                                flag = _finish_step(
-                                    g, compute_only, integrator, rotate, dt, gx, gy, gear_coef,
-                                    pos, ang, vel, omg, acc, alp, inv_mass, inv_inertia, gear,
-                                    g_pstart, g_plist, pair_out, g_energy)
-                                if flag != 0:
-                                    g_flag[g] = flag
-                                    w_flagged += 1
-                            # (a grain flagged as non-finite is started too: the call stops
-                            # below, before any force sees the new state)
-                            if pre:
-                                slack, crossed = _start_step(
-                                    g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc,
-                                    alp, gear, shape_of, s_cnt, s_rad, s_bound, pos_ref,
-                                    ang_ref, g_disp, g_skin, exit_enabled, exit_y, exited,
-                                    g_cross)
-                                if slack < 0.0:
-                                    w_moved += 1
-                                    if slack < -g_skin[g]:
-                                        w_beyond += 1
-                                w_low = min(w_low, slack)
-                                if crossed:
-                                    w_crossings += 1
-                tickets[w * SPACING + 1] = w_moved
-                tickets[w * SPACING + 2] = w_beyond
-                tickets[w * SPACING + 3] = w_crossings
-                tickets[w * SPACING + 4] = w_flagged
-                reduced[w * SPACING] = w_low
-            for w in range(workers):
-                moved += tickets[w * SPACING + 1]
-                beyond += tickets[w * SPACING + 2]
-                crossings += tickets[w * SPACING + 3]
-                flagged += tickets[w * SPACING + 4]
-                low = min(low, reduced[w * SPACING])
+            # one parallel region: each grain finished, then started
+            for g in nb.prange(n):
+                if not active[g]:
+                    if pre:
+                        g_disp[g] = 0.0
+                    continue
+                if post:
+                    flag = _finish_step(g, compute_only, integrator, rotate, dt, gx, gy,
+                                        gear_coef, pos, ang, vel, omg, acc, alp, inv_mass,
+                                        inv_inertia, gear, g_pstart, g_plist, pair_out,
+                                        g_energy)
+                    if flag != 0:
+                        g_flag[g] = flag
+                        flagged += 1
+                # (a grain flagged as non-finite is started too: the call stops below,
+                # before any force sees the new state)
+                if pre:
+                    slack, crossed = _start_step(
+                        g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear,
+                        shape_of, s_cnt, s_rad, s_bound, pos_ref, ang_ref, g_disp, g_skin,
+                        exit_enabled, exit_y, exited, g_cross)
+                    if slack < 0.0:
+                        moved += 1
+                        if slack < -g_skin[g]:
+                            beyond += 1
+                    low = min(low, slack)
+                    if crossed:
+                        crossings += 1
         elif not FUSED_PASS:
             # two plain loops (the serial twin: no region to save; the fused loop's larger
             # body ran 10–15 % slower on one thread, and the fused body run twice with a flag
