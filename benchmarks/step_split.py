@@ -57,7 +57,7 @@ def _pair_args(sim):
     consts = np.array([0.0, sim.max_overlap_fraction, 0.0, numba.get_num_threads(),
                        1.0 if sim.disks_only_path() else 0.0])
     grains, shapes, walls, laws, lists, _, work, _, _ = sim._records()
-    return (int(sim._counts[0]), lists, grains, shapes, walls, laws, work._replace(consts=consts))
+    return (int(sim._counts[0]), lists, grains, shapes, walls, laws, consts, work.pair_out)
 
 
 def _rebuild_args(sim):

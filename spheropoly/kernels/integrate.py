@@ -500,7 +500,8 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
             deepest = pair_forces(0, n_pairs, lists, grains, shapes, walls, laws, consts,
                                   pair_out)
         else:
-            deepest = all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, work)
+            deepest = all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts,
+                                      pair_out)
         # the next pass finishes this step and, if another follows in this call, starts it
         # — unless a pair overlaps beyond its allowed depth: then a grain will be flagged,
         # and the call must stop with the state of this step, not a start of the next

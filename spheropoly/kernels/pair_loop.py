@@ -13,7 +13,6 @@ import numpy as np
 from .contact import KIND_GRAIN, pair_forces
 from .laws import damping_coefficient
 from .options import HOT
-from .tickets import SPACING, reset, take
 
 
 @nb.njit(**HOT)
@@ -38,51 +37,28 @@ def pair_damping(n_pairs, pair_i, pair_j, pair_kind, inv_mass, law_gg, law_gw, p
 # the fewest pairs per block of the parallel pair loop. A block is one call of pair_forces,
 # whose arrays cost ~0.35 µs to pass (measured with its 30 arrays as separate arguments,
 # before they came as records: 5 ns a pair at 64 pairs a block, settled disks): the loop
-# makes BLOCKS_PER_THREAD blocks per thread, none smaller than this. The blocks are handed
-# out as threads get free (kernels/tickets.py): more of them balance better, each costs a
-# call and an atomic increment
+# makes four blocks per thread, none smaller than this
 PAIR_BLOCK = 64
-BLOCKS_PER_THREAD = 8
+BLOCKS_PER_THREAD = 4
 
 
 @nb.njit(cache=True, parallel=True)
-def all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, work):
+def all_pair_forces(n_pairs, lists, grains, shapes, walls, laws, consts, out):
     """:func:`pair_forces` of pairs 0 … ``n_pairs`` − 1, in parallel blocks (each pair
-    into its own row of ``work.pair_out``: no atomics on the rows, the same result for any
-    thread count and block). The records are kernels/records.py's; ``work.consts`` as
-    pair_forces reads it, its element 3 the thread count. Returns the largest overlap ratio
-    ``pair_out[p, 6]`` of all pairs [-] (a max, the same for any block order).
-
-    One worker per thread, the blocks handed out as the workers get free, each worker's own
-    run of blocks first (kernels/tickets.py): a block of pairs in contact costs several
-    times one of pairs apart, and one core of this host is at times slower than the other.
+    into its own row of ``out``: no atomics, the same result for any thread count and block).
+    The records are kernels/records.py's. Returns the largest overlap ratio ``out[p, 6]``
+    of all pairs [-] (a max, the same for any block order).
 
     Blocks, each a call: numba's parallel passes (fusion, pre-lowering, lowering) grow faster
     than linearly with a loop's body, and the contact code inlined into a parallel loop was
     the largest part of a cold compile (77 s for this loop alone). The block function is
     compiled by the plain pipeline; a few large blocks per thread keep its calls cheap.
     """
-    consts, out, tickets, reduced = work.consts, work.pair_out, work.tickets, work.reduced
-    workers = max(1, int(consts[3]))
-    size = max(PAIR_BLOCK, -(-n_pairs // (BLOCKS_PER_THREAD * workers)))
-    n_blocks = -(-n_pairs // size)
-    per_run = -(-n_blocks // workers)  # blocks in each worker's run
-    reset(tickets, workers)
-    for w in nb.prange(workers):
-        deepest = 0.0
-        for r in range(workers):
-            run = w + r if w + r < workers else w + r - workers  # own run first
-            while True:
-                b = take(tickets, run, per_run)
-                if b < 0:
-                    break
-                p0 = (np.int64(run) * per_run + b) * size
-                if p0 < n_pairs:
-                    deepest = max(deepest, pair_forces(p0, min(p0 + size, np.int64(n_pairs)),
-                                                       lists, grains, shapes, walls, laws,
-                                                       consts, out))
-        reduced[w * SPACING] = deepest
+    size = max(PAIR_BLOCK, -(-n_pairs // (BLOCKS_PER_THREAD * max(1, int(consts[3])))))
+    n_blocks = (n_pairs + size - 1) // size
     deepest = 0.0
-    for w in range(workers):
-        deepest = max(deepest, reduced[w * SPACING])
+    for b in nb.prange(n_blocks):
+        p0 = np.int64(b) * size
+        deepest = max(deepest, pair_forces(p0, min(p0 + size, np.int64(n_pairs)), lists,
+                                           grains, shapes, walls, laws, consts, out))
     return deepest

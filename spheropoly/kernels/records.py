@@ -101,8 +101,6 @@ Work = namedtuple("Work", [
     "g_cross",   # float [N] the fraction of the step at which a grain crossed the exit line
     "consts",    # float [5] the force kernel's constants, written by advance at each call
                  # (given, not allocated there: the serial twins run without numba's runtime)
-    "tickets",   # int64 [8 × threads] the parallel loops' block counters (kernels/tickets.py)
-    "reduced",   # float [8 × threads] each worker's part of a parallel loop's reductions
 ])
 
 Exits = namedtuple("Exits", [

@@ -13,7 +13,6 @@ from ..kernels import integrate as K
 from ..kernels import records as R
 from ..kernels import serial as KS
 from ..kernels.contact import CORE_CROSSING
-from ..kernels.tickets import SPACING
 
 
 # set once this process has made a kernel call (see Stepping._call)
@@ -85,11 +84,8 @@ class Stepping:
             old_key=self._old_key, old_spring=self._old_spring, counts=self._counts,
             g_pstart=self._g_pstart, g_plist=self._g_plist, scratch=self._scratch,
             g_count=self._g_count)
-        # one 64-byte line per worker of the parallel loops, for as many threads as numba has
-        workers = SPACING * max(1, numba.config.NUMBA_NUM_THREADS)
         work = R.Work(pair_out=self._pair_out, g_flag=self._g_flag, g_cross=self._g_cross,
-                      consts=np.empty(5), tickets=np.zeros(workers, dtype=np.int64),
-                      reduced=np.zeros(workers))
+                      consts=np.empty(5))
         exits = R.Exits(y=self._exit if self._exit is not None else -np.inf,
                         enabled=self._exit is not None, exited=self._exited,
                         time=self._ev_time, grain=self._ev_grain, vel=self._ev_vel,
