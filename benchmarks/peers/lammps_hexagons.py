@@ -174,6 +174,15 @@ def run_scene(steps, side=SIDE, threads=2, log=print, lammps=True, skins=(0.3, 0
              "particle_steps_per_second": sph["particle_steps_per_second"],
              "others_load": sph["others_load"]}]
     details = {"spheropoly": sph, "c_n": damping(sim.unique_shapes[0])}
+    if threads > 1:  # the same gas on one thread: how far two threads help, beside LAMMPS's ranks
+        one, _, _ = run_spheropoly(steps, side, 1)
+        log(f"  spheropoly (1 thread): {one['particle_steps_per_second']:.3g} particle-steps/s")
+        gain = sph["particle_steps_per_second"] / one["particle_steps_per_second"]
+        rows.append({"scene": "hexagons", "engine": "spheropoly",
+                     "settings": f"the same, 1 numba thread (two threads: {gain:.2f}× this)",
+                     "particle_steps_per_second": one["particle_steps_per_second"],
+                     "others_load": one["others_load"]})
+        details["spheropoly_1_thread"] = one
     if not lammps:
         return rows, [], details
     WORK.mkdir(parents=True, exist_ok=True)
@@ -207,6 +216,9 @@ def run_scene(steps, side=SIDE, threads=2, log=print, lammps=True, skins=(0.3, 0
                      "best": r is best, "command": r["command"],
                      "others_load": r["others_load"]})
     rows[0]["ratio"] = sph["particle_steps_per_second"] / best["particle_steps_per_second"]
+    if len(runs) == 2:  # how far the second rank helps, beside spheropoly's second thread
+        gain = runs[1]["particle_steps_per_second"] / runs[0]["particle_steps_per_second"]
+        rows[-1]["settings"] += f" (2 ranks: {gain:.2f}× 1 rank)"
     th = runs[0]["thermo"]
     l0, l1 = th[0], th[-1]
     s0, s1 = sum(sph["ke0"]), sum(sph["ke1"])
