@@ -339,8 +339,8 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
         ri = s_rad[si]
         eoffi = s_off[si]
         # the grain's frame now for its world vertices (kernels.frames: its stored frame
-        # turned, only for pairs whose features may touch)
-        ci, sni = _frame_now(i, ang, g_rot)
+        # turned, only for pairs whose features may touch; a disk's is never stored nor used)
+        ci, sni = _frame_now(i, ang, g_rot) if ni > 1 else (1.0, 0.0)
         fri = (eoffi, xi, yi, ci, sni)
         if kind == KIND_GRAIN:
             xj = pos[j, 0]
@@ -352,7 +352,7 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
             nj = s_cnt[sj]
             rj = s_rad[sj]
             eoffj = s_off[sj]
-            cj, snj = _frame_now(j, ang, g_rot)
+            cj, snj = _frame_now(j, ang, g_rot) if nj > 1 else (1.0, 0.0)
             frj = (eoffj, xj, yj, cj, snj)
             law = law_gg
         else:
