@@ -3,19 +3,20 @@
 A polygon's or pill's core vertices are kept in its body frame (the packed shapes'
 ``vertices``); each grain carries a stored frame (cos θ_f, sin θ_f, θ_f) of an angle θ_f it
 had recently (a disk's one vertex is its centre, its frame unused). What needs the frame
-now turns the stored one by θ − θ_f (:func:`frame_now`, a short Taylor series, no store): the
-force kernel, for the pairs whose features may touch, and the list build. Only the
+now turns the stored one by θ − θ_f (:func:`frame_now`, a short Taylor series, no store):
+the force kernel, for the pairs whose features may touch, and the list build. Only the
 per-grain pass stores a new frame (:func:`rotation`), once a grain has turned ``REFRESH``
 from the stored one: when lists are built does not change a frame, so the trajectory does
-not depend on the skin (tests/test_broadphase.py). Turning every
-frame every step was 40 % of the per-grain pass of benchmarks/peers' hexagon gas, where
-almost no pair touches (docs/architecture.md, "Frames where they are used").
+not depend on the skin (tests/test_broadphase.py). Turning every frame every step had 40 %
+of the samples of the per-grain pass of benchmarks/peers' hexagon gas, where almost no pair
+touches; without it the gas's step on one thread took 0.970 of the time (docs/architecture.md,
+"Frames where they are used").
 
 The force kernel works out the world vertices its listed features touch (:func:`world`);
 the list build writes every grain's into ``wv`` for its own search
-(:func:`write_world_vertices`), from the same frames now, so the two agree to the bit. Writing and re-reading every vertex of every grain each step was two
-thirds of a settled cow pile's per-grain passes (docs/architecture.md, "World vertices where
-they are used").
+(:func:`write_world_vertices`), from the same frames now, so the two agree to the bit.
+Writing and re-reading every vertex of every grain each step was two thirds of a settled
+cow pile's per-grain passes (docs/architecture.md, "World vertices where they are used").
 """
 
 import math
@@ -33,7 +34,7 @@ _INV_FACT7 = 1.0 / 5040.0
 
 # the Taylor series below is exact to rounding for turns below 0.03 rad (remainders below
 # 2e-17); the per-grain pass stores a new frame once a grain has turned REFRESH from its
-# stored one, so that :func:`frame_now` stays on the series for turns of up to 0.01 rad per step
+# stored one, so that frame_now stays on the series for turns of up to 0.01 rad per step
 REFRESH = 0.02
 TAYLOR_TURN = 0.03
 
