@@ -79,28 +79,9 @@ def _package_copy(version, label, scratch):
 def _gas(package):
     """benchmarks/peers' hexagon gas built with ``package`` (a copy of spheropoly)."""
     sys.path.insert(0, str(REPO / "benchmarks" / "peers"))
-    import lammps_hexagons as gas
+    import lammps_hexagons
 
-    sides = gas.SIDE
-    shape = package.shapes.regular_polygon(6, 1.0, gas.ROUNDING)
-    shape = shape.scaled(1.0 / shape.equivalent_diameter)
-    zeta = package.model.damping_ratio_for_restitution(gas.E_REF)
-    n = sides * sides
-    box = (n * shape.area / gas.PHI) ** 0.5
-    rng = np.random.default_rng(0)
-    ij = np.stack(np.meshgrid(np.arange(sides), np.arange(sides), indexing="ij"), -1)
-    vel = rng.normal(0.0, gas.SIGMA_V, (n, 2))
-    vel -= vel.mean(0)
-    model = package.ContactModel(normal="spring-dashpot", tangential="none", kn=gas.KN,
-                                 gamma_n=2 * zeta * (0.5 * shape.area * gas.KN) ** 0.5)
-    sim = package.Simulation(model=model, gravity=(0.0, 0.0), dt="auto",
-                             domain=((-1.0, -1.0), (box + 1.0, box + 1.0)))
-    sim.add_grains(shape, (ij.reshape(-1, 2) + 0.5) * box / sides,
-                   angles=rng.uniform(0, 2 * np.pi, n), velocities=vel)
-    for a, b in (((0, 0), (box, 0)), ((box, 0), (box, box)), ((box, box), (0, box)),
-                 ((0, box), (0, 0))):
-        sim.add_wall(a, b)
-    return sim
+    return lammps_hexagons.build(package=package)[0]
 
 
 def _lap(sims, k):
@@ -143,8 +124,6 @@ def main(argv=None):
             bench = importlib.import_module(label + ".bench")
             if args.scene == "gas":
                 package = importlib.import_module(label)
-                importlib.import_module(label + ".shapes")
-                importlib.import_module(label + ".model")
 
                 def make():
                     return _gas(package)

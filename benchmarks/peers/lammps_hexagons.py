@@ -33,26 +33,30 @@ ROUNDING = 0.1  # rounding radius / circumradius
 HAVE_MPI = True  # run.py sets False when mpirun is missing: the 2-rank run is skipped
 
 
-def hexagon():
-    from spheropoly.shapes import regular_polygon
+def _package(package):
+    """spheropoly itself, or the copy given (benchmarks/compare.py imports versions side by
+    side under names of their own)."""
+    if package is None:
+        import spheropoly as package
+    return package
 
-    base = regular_polygon(6, 1.0, ROUNDING)
+
+def hexagon(package=None):
+    base = _package(package).shapes.regular_polygon(6, 1.0, ROUNDING)
     return base.scaled(1.0 / base.equivalent_diameter)
 
 
-def damping(shape):
+def damping(shape, package=None):
     """γ_n = c_n [force·time/length] for two equal hexagons (m* = m/2, density 1)."""
-    from spheropoly.model import damping_ratio_for_restitution
-
-    zeta = damping_ratio_for_restitution(E_REF)
+    zeta = _package(package).model.damping_ratio_for_restitution(E_REF)
     return 2 * zeta * math.sqrt(0.5 * shape.area * KN)
 
 
-def build(side=SIDE, seed=0):
-    """The spheropoly Simulation of the gas (not run) and the box side L [d]."""
-    from spheropoly import ContactModel, Simulation
-
-    shape = hexagon()
+def build(side=SIDE, seed=0, package=None):
+    """The spheropoly Simulation of the gas (built, not run) and the box side L [d];
+    ``package``: a copy of spheropoly to build it with (default: spheropoly)."""
+    sp = _package(package)
+    shape = hexagon(sp)
     n = side * side
     box = math.sqrt(n * shape.area / PHI)
     spacing = box / side
@@ -63,10 +67,10 @@ def build(side=SIDE, seed=0):
     pos = (ij + 0.5) * spacing
     vel = rng.normal(0.0, SIGMA_V, (n, 2))
     vel -= vel.mean(0)
-    model = ContactModel(normal="spring-dashpot", tangential="none", kn=KN,
-                         gamma_n=damping(shape))
-    sim = Simulation(model=model, gravity=(0.0, 0.0), dt="auto",
-                     domain=((-1.0, -1.0), (box + 1.0, box + 1.0)))
+    model = sp.ContactModel(normal="spring-dashpot", tangential="none", kn=KN,
+                            gamma_n=damping(shape, sp))
+    sim = sp.Simulation(model=model, gravity=(0.0, 0.0), dt="auto",
+                        domain=((-1.0, -1.0), (box + 1.0, box + 1.0)))
     sim.add_grains(shape, pos, angles=rng.uniform(0, 2 * math.pi, n), velocities=vel)
     for a, b in (((0, 0), (box, 0)), ((box, 0), (box, box)), ((box, box), (0, box)),
                  ((0, box), (0, 0))):

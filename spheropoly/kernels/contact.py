@@ -272,7 +272,8 @@ def pair_forces(p0, p1, lists, grains, shapes, walls, laws, consts, out):
     grain–wall pair's, so that each grain sums its rows without looking up the pair's kind —,
     worst δ / allowed δ — or CORE_CROSSING if the cores cross —, number of active contacts)
     [force, force, force·length, force·length, energy, energy, -, -]. Body j receives −F.
-    ``f_spring`` ``[F, 2]``: per feature the tangential spring [length] and the entry codes of the vertex pairs it hosts (3 bits per end; see the module docstring).
+    ``f_spring`` ``[F, 2]``: per feature the tangential spring [length] and the entry codes
+    of the vertex pairs it hosts (3 bits per end; see the module docstring).
     ``e_inv2``: 1/|E|² of each packed core edge [1/length²] (saves a division per feature).
     ``wall_rows``: float64 ``[W, 5]`` rows (x_a, y_a, x_b, y_b, radius) [length].
     ``consts`` = (Δt of the laws [time], max_overlap_fraction [-], slack added to the

@@ -79,16 +79,17 @@ def rotation(g, ang, g_rot, exact):
     that changed (``exact``).
     """
     d = ang[g] - g_rot[g, 2]
-    if exact or abs(d) >= TAYLOR_TURN:
+    if exact:
         c = math.cos(ang[g])
         s = math.sin(ang[g])
-    elif d != 0.0:
-        c, s = _turned(g_rot[g, 0], g_rot[g, 1], d)
-        k = 1.5 - 0.5 * (c * c + s * s)  # 1/√(c² + s²) to O((c² + s² − 1)²)
-        c *= k
-        s *= k
-    else:
+    elif d == 0.0:
         return g_rot[g, 0], g_rot[g, 1]
+    else:
+        c, s = frame_now(g, ang, g_rot)
+        if abs(d) < TAYLOR_TURN:  # turned by the series: back to unit length
+            k = 1.5 - 0.5 * (c * c + s * s)  # 1/√(c² + s²) to O((c² + s² − 1)²)
+            c *= k
+            s *= k
     g_rot[g, 0] = c
     g_rot[g, 1] = s
     g_rot[g, 2] = ang[g]

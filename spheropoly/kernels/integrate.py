@@ -3,8 +3,8 @@
 One step, in order:
   1. per grain (parallel): integrator's pre-force update (Verlet: half kick + drift; Euler:
      kick + drift; Gear: predict), a polygon's or pill's stored frame once it has turned
-     kernels.frames.REFRESH from it,
-     displacement since the last list build, crossing of the exit line, domain check;
+     kernels.frames.REFRESH from it, displacement since the last list build, crossing of
+     the exit line, domain check;
   2. serial: record exit events in grain order, rebuild lists if some pair may have closed
      its gap (the two smallest slacks h_i − displacement_i sum below zero, or a grain moved
      more than the 2 h_i of its wall pairs; see kernels.broadphase), stop on a flagged grain;
@@ -208,10 +208,9 @@ def _start_step(g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, 
             omg[g] = gear[g, 1, 2] / dt
     s = shape_of[g]
     # no world vertices, and a new stored frame only once the grain has turned REFRESH from
-    # the stored one: the force kernel turns the stored frame for the few pairs whose
-    # features may touch (kernels.frames.frame_now) and the few vertices they touch
-    # (kernels.frames.world), the list build stores every frame and writes ``wv`` for its
-    # own use. A disk has no frame to keep
+    # the stored one: the force kernel and the list build turn the stored frame to the angle
+    # now where they need it (kernels.frames.frame_now), the force kernel only the few
+    # vertices its features touch (kernels.frames.world). A disk has no frame to keep
     if s_cnt[s] > 1 and abs(ang[g] - g_rot[g, 2]) >= REFRESH:
         rotation(g, ang, g_rot, False)
     # the largest displacement of any point of the grain since the last build (kept as a
