@@ -101,6 +101,9 @@ Work = namedtuple("Work", [
     "g_cross",   # float [N] the fraction of the step at which a grain crossed the exit line
     "consts",    # float [5] the force kernel's constants, written by advance at each call
                  # (given, not allocated there: the serial twins run without numba's runtime)
+    "sync",      # int64 the team's counters (kernels/team.py, kernels.integrate.team_arrays)
+    "ctl",       # int64 [8] the step loop's control block (kernels/integrate.py, C_PHASE …)
+    "part",      # float [chunks, 8] each chunk's partial results (kernels.grain_step, P_MOVED …)
 ])
 
 Exits = namedtuple("Exits", [

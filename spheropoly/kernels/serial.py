@@ -1,11 +1,10 @@
-"""Serial twins of the three parallel kernels, for scenes that run on one thread.
+"""Serial twins of the parallel kernels of the step, for scenes that run on one thread.
 
-``advance``, ``rebuild`` and ``all_pair_forces`` are numba ``parallel=True`` functions: on one
-thread their loops still go through numba's parallel machinery (a scheduler call and a
-barrier per loop), and compiling that machinery is most of a cold first call
+``advance`` and ``rebuild`` are numba ``parallel=True`` functions: on one thread their loops
+still go through numba's parallel machinery (a scheduler call and a barrier per loop), and compiling that machinery is most of a cold first call
 (docs/architecture.md, "How the kernels are compiled"). The twins here are the same Python
 functions compiled without ``parallel`` — ``prange`` is then ``range`` — and the twin of
-``advance`` calls the twins of the other two. Same code, same order of every sum: the
+``advance`` calls the twin of ``rebuild``. Same code, same order of every sum: the
 trajectories are bitwise those of the parallel kernels on any thread count
 (tests/test_specialised_paths.py). The simulation picks them when its calls run on one
 thread (``Simulation.serial_kernels()``, spheropoly/simulation/reading.py), so a small scene or a sweep's
@@ -19,9 +18,9 @@ others.
 
 import numba as nb
 
-from . import broadphase, integrate, pair_loop
+from . import broadphase, integrate
 
-__all__ = ["advance", "rebuild", "all_pair_forces"]
+__all__ = ["advance", "rebuild"]
 
 
 def _twin(kernel, name, inner=False, **callees):
@@ -50,7 +49,5 @@ def _twin(kernel, name, inner=False, **callees):
 
 
 rebuild = _twin(broadphase.rebuild, "rebuild_serial", inner=True)
-all_pair_forces = _twin(pair_loop.all_pair_forces, "all_pair_forces_serial", inner=True)
-# the serial twin keeps its per-grain passes as two plain loops (integrate.FUSED_PASS)
-advance = _twin(integrate.advance, "advance_serial", rebuild=rebuild,
-                all_pair_forces=all_pair_forces, FUSED_PASS=False)
+# its team is one thread (kernels/team.py): the same chunks and serial parts, in order
+advance = _twin(integrate.advance, "advance_serial", rebuild=rebuild)

@@ -84,8 +84,10 @@ class Stepping:
             old_key=self._old_key, old_spring=self._old_spring, counts=self._counts,
             g_pstart=self._g_pstart, g_plist=self._g_plist, scratch=self._scratch,
             g_count=self._g_count)
+        # the team's arrays for the most threads numba may run (a few hundred bytes a call)
+        sync, ctl, part = K.team_arrays(numba.config.NUMBA_NUM_THREADS)
         work = R.Work(pair_out=self._pair_out, g_flag=self._g_flag, g_cross=self._g_cross,
-                      consts=np.empty(5))
+                      consts=np.empty(5), sync=sync, ctl=ctl, part=part)
         exits = R.Exits(y=self._exit if self._exit is not None else -np.inf,
                         enabled=self._exit is not None, exited=self._exited,
                         time=self._ev_time, grain=self._ev_grain, vel=self._ev_vel,
