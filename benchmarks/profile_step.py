@@ -177,6 +177,8 @@ def main(argv=None):
                     a = int(m.group(1), 16)
                     lines.append((ips.get(a, 0), a - address, m.group(2)))
             hot = sorted(lines, reverse=True)[:30]
+            if not any(h for h, _, _ in hot):
+                continue  # another compiled copy of that name, not run here
             annotated[short(name)] = [{"samples": h, "offset": off, "instruction": ins}
                                       for h, off, ins in hot if h]
     map_path.unlink(missing_ok=True)

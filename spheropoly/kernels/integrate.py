@@ -92,7 +92,9 @@ def team_arrays(threads):
 @nb.njit(**INNER)
 def _chunks(items, block, threads):
     """Chunks of a phase over ``items``: ≥ 1, each ≥ ``block`` items where there are enough,
-    at most CHUNKS_PER_WORKER per thread."""
+    at most CHUNKS_PER_WORKER per thread (one thread: one chunk, nothing to hand on)."""
+    if threads == 1:
+        return 1
     return max(1, min(team.CHUNKS_PER_WORKER * threads, -(-items // block)))
 
 
@@ -271,13 +273,52 @@ def _after_grains(chunks, steps, compute_only, resume, run, grains, shapes, list
 
 
 @nb.njit(**INNER)
+def _run_chunk(kind, c, chunks, compute_only, run, grains, shapes, walls, laws, lists, work,
+               exits, tally):
+    """Chunk ``c`` of the phase ``kind`` (of ``chunks``): pair forces or the grain pass."""
+    ctl, part = work.ctl, work.part
+    if kind == PH_FORCES:
+        p0, p1 = _chunk_range(c, chunks, lists.counts[0])
+        part[c, P_DEEPEST] = pair_forces(p0, p1, lists, grains, shapes, walls, laws,
+                                         work.consts, work.pair_out)
+    else:
+        g0, g1 = _chunk_range(c, chunks, grains.pos.shape[0])
+        grain_chunk(g0, g1, c, ctl[C_POST] != 0, ctl[C_PRE] != 0, compute_only, run, grains,
+                    shapes, lists, work, exits, tally, part)
+
+
+@nb.njit(**INNER)
+def _after_phase(kind, chunks, steps, compute_only, resume, run, grains, shapes, lists, work,
+                 exits, tally):
+    """The serial part after a phase: GO (the next phase is set up), REBUILD or RETURN."""
+    if kind == PH_FORCES:
+        _after_forces(steps, run, grains, work)
+        return GO
+    return _after_grains(chunks, steps, compute_only, resume, run, grains, shapes, lists,
+                         work, exits, tally)
+
+
+@nb.njit(**INNER)
 def _worker(w, steps, compute_only, resume, run, grains, shapes, walls, laws, lists, work,
             exits, tally):
     """Team member ``w``: runs chunks of each phase — its own first, then any still
     unclaimed, the others' from their far end — until the team is dismissed
-    (kernels/team.py); the finisher of a phase runs the serial part after it."""
-    sync, ctl, part, consts = work.sync, work.ctl, work.part, work.consts
+    (kernels/team.py); the finisher of a phase runs the serial part after it. A team of
+    one runs the chunks and serial parts in order, without claims."""
+    sync, ctl = work.sync, work.ctl
     threads = run.threads
+    if threads == 1:
+        while True:
+            kind = ctl[C_PHASE]
+            chunks = ctl[C_CHUNKS]
+            for c in range(chunks):
+                _run_chunk(kind, c, chunks, compute_only, run, grains, shapes, walls, laws,
+                           lists, work, exits, tally)
+            action = _after_phase(kind, chunks, steps, compute_only, resume, run, grains,
+                                  shapes, lists, work, exits, tally)
+            if action != GO:
+                ctl[C_ACTION] = action
+                return
     seen = 0
     while True:
         phase = team.wait(sync, seen)
@@ -297,21 +338,11 @@ def _worker(w, steps, compute_only, resume, run, grains, shapes, walls, laws, li
                 c = lo - 1 - (i - mine - (chunks - hi))
             if not team.claim(sync, c, phase):
                 continue
-            if kind == PH_FORCES:
-                p0, p1 = _chunk_range(c, chunks, lists.counts[0])
-                part[c, P_DEEPEST] = pair_forces(p0, p1, lists, grains, shapes, walls, laws,
-                                                 consts, work.pair_out)
-            else:
-                g0, g1 = _chunk_range(c, chunks, grains.pos.shape[0])
-                grain_chunk(g0, g1, c, ctl[C_POST] != 0, ctl[C_PRE] != 0, compute_only, run,
-                            grains, shapes, lists, work, exits, tally, part)
+            _run_chunk(kind, c, chunks, compute_only, run, grains, shapes, walls, laws, lists,
+                       work, exits, tally)
             if team.chunk_done(sync):
-                if kind == PH_FORCES:
-                    _after_forces(steps, run, grains, work)
-                    action = GO
-                else:
-                    action = _after_grains(chunks, steps, compute_only, resume, run, grains,
-                                           shapes, lists, work, exits, tally)
+                action = _after_phase(kind, chunks, steps, compute_only, resume, run, grains,
+                                      shapes, lists, work, exits, tally)
                 if action == GO:
                     team.publish(sync, phase, ctl[C_CHUNKS])
                 else:
