@@ -230,60 +230,83 @@ def init_gear(gear, pos, ang, vel, omg, acc, alp, dt):
 
 
 
-@nb.njit(**INNER)
-def grain_chunk(lo, hi, c, post, pre, compute_only, run, grains, shapes, lists, work, exits,
-                tally, part):
-    """Grains ``lo`` … ``hi`` − 1: the post-force update of the step whose forces were just
-    computed (``post``, :func:`finish_step`), then the pre-force update of the next
-    (``pre``, :func:`start_step`), as two loops over the range (one fused loop's larger body
-    ran 10–15 % slower on one thread). The chunk's partial results go to row ``c`` of
-    ``part`` (P_MOVED … P_FLAGGED); a flagged grain's code to ``work.g_flag``. A grain
-    flagged as non-finite is started too: the caller stops before any force sees the new
-    state. The records are kernels/records.py's."""
-    integrator, rotate, dt, gear_coef = run.integrator, run.rotate, run.dt, run.gear_coef
-    gx = run.gravity[0]
-    gy = run.gravity[1]
-    pos, ang, g_rot, vel, omg = grains.pos, grains.ang, grains.rot, grains.vel, grains.omg
-    acc, alp, inv_mass, inv_inertia = grains.acc, grains.alp, grains.inv_mass, grains.inv_inertia
-    active, shape_of, gear = grains.active, grains.shape_of, grains.gear
-    s_cnt, s_rad, s_bound = shapes.counts, shapes.radii, shapes.bounds
-    g_skin, g_disp, pos_ref, ang_ref = lists.skin, lists.disp, lists.pos_ref, lists.ang_ref
-    g_pstart, g_plist = lists.g_pstart, lists.g_plist
-    pair_out, g_flag, g_cross = work.pair_out, work.g_flag, work.g_cross
-    exit_y, exit_enabled, exited = exits.y, exits.enabled, exits.exited
-    g_energy = tally.g_energy
+@nb.njit(inline="always", **INNER)
+def _finish_range(lo, hi, compute_only, integrator, rotate, dt, gx, gy, gear_coef, pos, ang,
+                  vel, omg, acc, alp, inv_mass, inv_inertia, active, gear, g_pstart, g_plist,
+                  pair_out, g_energy, g_flag):
+    """:func:`finish_step` of the active grains ``lo`` … ``hi`` − 1; returns how many were
+    flagged (their codes into ``g_flag``)."""
+    flagged = 0
+    for g in range(lo, hi):
+        if active[g]:
+            flag = finish_step(g, compute_only, integrator, rotate, dt, gx, gy, gear_coef, pos,
+                               ang, vel, omg, acc, alp, inv_mass, inv_inertia, gear, g_pstart,
+                               g_plist, pair_out, g_energy)
+            if flag != 0:
+                g_flag[g] = flag
+                flagged += 1
+    return flagged
+
+
+@nb.njit(inline="always", **INNER)
+def _start_range(lo, hi, c, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear,
+                 active, shape_of, s_cnt, s_rad, s_bound, pos_ref, ang_ref, g_disp, g_skin,
+                 exit_enabled, exit_y, exited, g_cross, part):
+    """:func:`start_step` of the grains ``lo`` … ``hi`` − 1 (an inactive grain's
+    displacement set to 0); the range's P_MOVED … P_CROSSINGS into row ``c`` of ``part``."""
     moved = 0
     beyond = 0
     low = math.inf
     crossings = 0
-    flagged = 0
-    if post:
-        for g in range(lo, hi):
-            if active[g]:
-                flag = finish_step(g, compute_only, integrator, rotate, dt, gx, gy, gear_coef,
-                                   pos, ang, vel, omg, acc, alp, inv_mass, inv_inertia, gear,
-                                   g_pstart, g_plist, pair_out, g_energy)
-                if flag != 0:
-                    g_flag[g] = flag
-                    flagged += 1
-    if pre:
-        for g in range(lo, hi):
-            if not active[g]:
-                g_disp[g] = 0.0
-                continue
-            slack, crossed = start_step(
-                g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear,
-                shape_of, s_cnt, s_rad, s_bound, pos_ref, ang_ref, g_disp, g_skin,
-                exit_enabled, exit_y, exited, g_cross)
-            if slack < 0.0:
-                moved += 1
-                if slack < -g_skin[g]:
-                    beyond += 1
-            low = min(low, slack)
-            if crossed:
-                crossings += 1
+    for g in range(lo, hi):
+        if not active[g]:
+            g_disp[g] = 0.0
+            continue
+        slack, crossed = start_step(
+            g, integrator, rotate, dt, pos, ang, g_rot, vel, omg, acc, alp, gear, shape_of,
+            s_cnt, s_rad, s_bound, pos_ref, ang_ref, g_disp, g_skin, exit_enabled, exit_y,
+            exited, g_cross)
+        if slack < 0.0:
+            moved += 1
+            if slack < -g_skin[g]:
+                beyond += 1
+        low = min(low, slack)
+        if crossed:
+            crossings += 1
     part[c, P_MOVED] = moved
     part[c, P_BEYOND] = beyond
     part[c, P_LOW] = low
     part[c, P_CROSSINGS] = crossings
+
+
+@nb.njit(inline="always", **INNER)
+def grain_chunk(lo, hi, c, post, pre, compute_only, run, grains, shapes, lists, work, exits,
+                tally, part):
+    """Grains ``lo`` … ``hi`` − 1: the post-force update of the step whose forces were just
+    computed (``post``, :func:`finish_step`), then the pre-force update of the next
+    (``pre``, :func:`start_step`), as two loops over the range, each a function handed only
+    its arrays (one fused loop's larger body ran 10–15 % slower on one thread). The chunk's
+    partial results go to row ``c`` of ``part`` (P_MOVED … P_FLAGGED); a flagged grain's
+    code to ``work.g_flag``. A grain flagged as non-finite is started too: the caller stops
+    before any force sees the new state. The records are kernels/records.py's."""
+    integrator, rotate, dt = run.integrator, run.rotate, run.dt
+    flagged = 0
+    if post:
+        flagged = _finish_range(lo, hi, compute_only, integrator, rotate, dt, run.gravity[0],
+                                run.gravity[1], run.gear_coef, grains.pos, grains.ang,
+                                grains.vel, grains.omg, grains.acc, grains.alp,
+                                grains.inv_mass, grains.inv_inertia, grains.active, grains.gear,
+                                lists.g_pstart, lists.g_plist, work.pair_out, tally.g_energy,
+                                work.g_flag)
+    if pre:
+        _start_range(lo, hi, c, integrator, rotate, dt, grains.pos, grains.ang, grains.rot,
+                     grains.vel, grains.omg, grains.acc, grains.alp, grains.gear, grains.active,
+                     grains.shape_of, shapes.counts, shapes.radii, shapes.bounds, lists.pos_ref,
+                     lists.ang_ref, lists.disp, lists.skin, exits.enabled, exits.y,
+                     exits.exited, work.g_cross, part)
+    else:
+        part[c, P_MOVED] = 0
+        part[c, P_BEYOND] = 0
+        part[c, P_LOW] = math.inf
+        part[c, P_CROSSINGS] = 0
     part[c, P_FLAGGED] = flagged

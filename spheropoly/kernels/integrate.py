@@ -89,7 +89,7 @@ def team_arrays(threads):
             np.zeros(CTL_SIZE, dtype=np.int64), np.zeros((chunks, 8)))
 
 
-@nb.njit(**INNER)
+@nb.njit(inline="always", **INNER)
 def _chunks(items, block, threads):
     """Chunks of a phase over ``items``: ≥ 1, each ≥ ``block`` items where there are enough,
     at most CHUNKS_PER_WORKER per thread (one thread: one chunk, nothing to hand on)."""
@@ -98,14 +98,14 @@ def _chunks(items, block, threads):
     return max(1, min(team.CHUNKS_PER_WORKER * threads, -(-items // block)))
 
 
-@nb.njit(**INNER)
+@nb.njit(inline="always", **INNER)
 def _chunk_range(c, chunks, items):
     size = -(-items // chunks)
     lo = min(items, c * size)
     return lo, min(items, lo + size)
 
 
-@nb.njit(**INNER)
+@nb.njit(inline="always", **INNER)
 def _set_forces(first, compute_only, run, lists, work):
     """The pair phase next. Forces of the current state without a step get Δt = 0 for the
     laws, so that tangential springs are not advanced (ξ += v_t Δt) by a mere recomputation
@@ -115,13 +115,13 @@ def _set_forces(first, compute_only, run, lists, work):
     work.ctl[C_CHUNKS] = _chunks(lists.counts[0], PAIR_BLOCK, run.threads)
 
 
-@nb.njit(**INNER)
+@nb.njit(inline="always", **INNER)
 def _set_grains(n, threads, ctl):
     ctl[C_PHASE] = PH_GRAINS
     ctl[C_CHUNKS] = _chunks(n, GRAIN_BLOCK, threads)
 
 
-@nb.njit(**INNER)
+@nb.njit(inline="always", **INNER)
 def _after_forces(steps, run, grains, work):
     """Serial part after the pair phase: the next grain phase finishes this step and, if
     another follows in this call, starts it — unless a pair overlaps beyond its allowed depth:
@@ -197,7 +197,7 @@ def _stop_on_flag(done, lists, work, tally):
     return RUNNING
 
 
-@nb.njit(**INNER)
+@nb.njit(inline="always", **INNER)
 def _after_grains(chunks, steps, compute_only, resume, run, grains, shapes, lists, work,
                   exits, tally):
     """Serial part after the grain phase (its ``chunks`` partial results in ``work.part``):
@@ -272,7 +272,7 @@ def _after_grains(chunks, steps, compute_only, resume, run, grains, shapes, list
     return GO
 
 
-@nb.njit(**INNER)
+@nb.njit(inline="always", **INNER)
 def _run_chunk(kind, c, chunks, compute_only, run, grains, shapes, walls, laws, lists, work,
                exits, tally):
     """Chunk ``c`` of the phase ``kind`` (of ``chunks``): pair forces or the grain pass."""
@@ -287,7 +287,7 @@ def _run_chunk(kind, c, chunks, compute_only, run, grains, shapes, walls, laws, 
                     shapes, lists, work, exits, tally, part)
 
 
-@nb.njit(**INNER)
+@nb.njit(inline="always", **INNER)
 def _after_phase(kind, chunks, steps, compute_only, resume, run, grains, shapes, lists, work,
                  exits, tally):
     """The serial part after a phase: GO (the next phase is set up), REBUILD or RETURN."""
@@ -308,17 +308,23 @@ def _worker(w, steps, compute_only, resume, run, grains, shapes, walls, laws, li
     sync, ctl = work.sync, work.ctl
     threads = run.threads
     if threads == 1:
+        # the phases in their order, as plain code: grains (if the call starts with them),
+        # then forces and grains in turn
+        grains_next = ctl[C_PHASE] == PH_GRAINS
         while True:
-            kind = ctl[C_PHASE]
-            chunks = ctl[C_CHUNKS]
-            for c in range(chunks):
-                _run_chunk(kind, c, chunks, compute_only, run, grains, shapes, walls, laws,
-                           lists, work, exits, tally)
-            action = _after_phase(kind, chunks, steps, compute_only, resume, run, grains,
-                                  shapes, lists, work, exits, tally)
-            if action != GO:
-                ctl[C_ACTION] = action
-                return
+            if grains_next:
+                grain_chunk(0, grains.pos.shape[0], 0, ctl[C_POST] != 0, ctl[C_PRE] != 0,
+                            compute_only, run, grains, shapes, lists, work, exits, tally,
+                            work.part)
+                action = _after_grains(1, steps, compute_only, resume, run, grains, shapes,
+                                       lists, work, exits, tally)
+                if action != GO:
+                    ctl[C_ACTION] = action
+                    return
+            work.part[0, P_DEEPEST] = pair_forces(0, lists.counts[0], lists, grains, shapes,
+                                                  walls, laws, work.consts, work.pair_out)
+            _after_forces(steps, run, grains, work)
+            grains_next = True
     seen = 0
     while True:
         phase = team.wait(sync, seen)
