@@ -272,39 +272,13 @@ def _after_grains(chunks, steps, compute_only, resume, run, grains, shapes, list
     return GO
 
 
-@nb.njit(inline="always", **INNER)
-def _run_chunk(kind, c, chunks, compute_only, run, grains, shapes, walls, laws, lists, work,
-               exits, tally):
-    """Chunk ``c`` of the phase ``kind`` (of ``chunks``): pair forces or the grain pass."""
-    ctl, part = work.ctl, work.part
-    if kind == PH_FORCES:
-        p0, p1 = _chunk_range(c, chunks, lists.counts[0])
-        part[c, P_DEEPEST] = pair_forces(p0, p1, lists, grains, shapes, walls, laws,
-                                         work.consts, work.pair_out)
-    else:
-        g0, g1 = _chunk_range(c, chunks, grains.pos.shape[0])
-        grain_chunk(g0, g1, c, ctl[C_POST] != 0, ctl[C_PRE] != 0, compute_only, run, grains,
-                    shapes, lists, work, exits, tally, part)
-
-
-@nb.njit(inline="always", **INNER)
-def _after_phase(kind, chunks, steps, compute_only, resume, run, grains, shapes, lists, work,
-                 exits, tally):
-    """The serial part after a phase: GO (the next phase is set up), REBUILD or RETURN."""
-    if kind == PH_FORCES:
-        _after_forces(steps, run, grains, work)
-        return GO
-    return _after_grains(chunks, steps, compute_only, resume, run, grains, shapes, lists,
-                         work, exits, tally)
-
-
 @nb.njit(**INNER)
 def _worker(w, steps, compute_only, resume, run, grains, shapes, walls, laws, lists, work,
             exits, tally):
     """Team member ``w``: runs chunks of each phase — its own first, then any still
-    unclaimed, the others' from their far end — until the team is dismissed
-    (kernels/team.py); the finisher of a phase runs the serial part after it. A team of
-    one runs the chunks and serial parts in order, without claims."""
+    unclaimed (kernels.team.nth_chunk) — until the team is dismissed (kernels/team.py); the
+    finisher of a phase runs the serial part after it. A team of one runs the phases and
+    serial parts in order, without claims."""
     sync, ctl = work.sync, work.ctl
     threads = run.threads
     if threads == 1:
@@ -327,34 +301,42 @@ def _worker(w, steps, compute_only, resume, run, grains, shapes, walls, laws, li
             grains_next = True
     seen = 0
     while True:
-        phase = team.wait(sync, seen)
-        if phase <= 0:
+        word = team.wait(sync, seen)
+        if word < 0:
             return
-        seen = phase
-        kind = ctl[C_PHASE]
-        chunks = ctl[C_CHUNKS]
-        lo, hi = team.own_range(w, threads, chunks)
-        mine = hi - lo
-        for i in range(chunks):
-            if i < mine:
-                c = lo + i
-            elif i - mine < chunks - hi:
-                c = chunks - 1 - (i - mine)
-            else:
-                c = lo - 1 - (i - mine - (chunks - hi))
-            if not team.claim(sync, c, phase):
-                continue
-            _run_chunk(kind, c, chunks, compute_only, run, grains, shapes, walls, laws, lists,
-                       work, exits, tally)
-            if team.chunk_done(sync):
-                action = _after_phase(kind, chunks, steps, compute_only, resume, run, grains,
-                                      shapes, lists, work, exits, tally)
-                if action == GO:
-                    team.publish(sync, phase, ctl[C_CHUNKS])
-                else:
-                    ctl[C_ACTION] = action
-                    team.dismiss(sync)
-                break
+        seen = word
+        phase = team.number_of(word)
+        chunks = team.chunks_of(word)
+        if team.kind_of(word) == PH_GRAINS:
+            for i in range(chunks):
+                c = team.nth_chunk(w, i, threads, chunks)
+                if not team.claim(sync, c, phase):
+                    continue
+                # (read after the claim: the phase's set-up stays until its last chunk ends)
+                g0, g1 = _chunk_range(c, chunks, grains.pos.shape[0])
+                grain_chunk(g0, g1, c, ctl[C_POST] != 0, ctl[C_PRE] != 0, compute_only, run,
+                            grains, shapes, lists, work, exits, tally, work.part)
+                if team.chunk_done(sync):
+                    action = _after_grains(chunks, steps, compute_only, resume, run, grains,
+                                           shapes, lists, work, exits, tally)
+                    if action == GO:
+                        team.publish(sync, phase, PH_FORCES, ctl[C_CHUNKS])
+                    else:
+                        ctl[C_ACTION] = action
+                        team.dismiss(sync)
+                    break
+        else:
+            for i in range(chunks):
+                c = team.nth_chunk(w, i, threads, chunks)
+                if not team.claim(sync, c, phase):
+                    continue
+                p0, p1 = _chunk_range(c, chunks, lists.counts[0])
+                work.part[c, P_DEEPEST] = pair_forces(p0, p1, lists, grains, shapes, walls,
+                                                      laws, work.consts, work.pair_out)
+                if team.chunk_done(sync):
+                    _after_forces(steps, run, grains, work)
+                    team.publish(sync, phase, PH_GRAINS, ctl[C_CHUNKS])
+                    break
 
 
 @nb.njit(cache=True, parallel=True)
@@ -423,7 +405,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
                                work, exits, tally)
     while True:
         if action == GO:
-            team.start(sync, ctl[C_CHUNKS])
+            team.start(sync, ctl[C_PHASE], ctl[C_CHUNKS])
             for w in nb.prange(threads):
                 _worker(w, steps, compute_only, resume, run, grains, shapes, walls, laws,
                         lists, work, exits, tally)

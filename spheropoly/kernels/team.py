@@ -24,8 +24,8 @@ pair's forces go to its own row, a grain's update to its own state, and the fini
 combines the chunks' partial results in chunk order.
 
 ``sync`` (int64) holds the counters, each on a cache line of its own (8 int64 apart): the
-phase number (≤ 0: dismissed), the run-chunk count, the count that ends the phase, then the
-claim stamp of each chunk.
+phase's word (its number, kind and chunk count; < 0: dismissed), the run-chunk count, the
+count that ends the phase, then the claim stamp of each chunk.
 """
 
 import numba as nb
@@ -102,20 +102,47 @@ def load(sync, index):
     return fetch_add(sync, index, 0)
 
 
+# a phase's word (sync[GEN]): its number, its kind and its chunk count in one int64, so that
+# a thread reads the three together with one atomic load (a thread that comes late may find
+# the next phase's set-up written already: it must not mix the two)
+_KIND_BIT = 1 << 20
+_NUMBER = 1 << 21
+
+
+@nb.njit(inline="always", **INNER)
+def phase_word(number, kind, chunks):
+    return number * _NUMBER + kind * _KIND_BIT + chunks
+
+
+@nb.njit(inline="always", **INNER)
+def number_of(word):
+    return word // _NUMBER
+
+
+@nb.njit(inline="always", **INNER)
+def kind_of(word):
+    return (word // _KIND_BIT) % 2
+
+
+@nb.njit(inline="always", **INNER)
+def chunks_of(word):
+    return word % _KIND_BIT
+
+
 @nb.njit(**INNER)
-def start(sync, chunks):
-    """Set the team's counters for a new region whose first phase has ``chunks`` chunks
-    (called before the region opens, by one thread)."""
+def start(sync, kind, chunks):
+    """Set the team's counters for a new region whose first phase is of ``kind`` (0 or 1)
+    with ``chunks`` chunks (< 2²⁰; called before the region opens, by one thread)."""
     for k in range(sync.shape[0]):
         sync[k] = 0
     sync[TARGET] = chunks
-    exchange(sync, GEN, 1)
+    exchange(sync, GEN, phase_word(1, kind, chunks))
 
 
 @nb.njit(**INNER)
-def claim(sync, chunk, phase):
-    """Claim ``chunk`` of ``phase``: True for the one thread that gets it."""
-    return fetch_max(sync, CLAIMS + LINE * chunk, phase) < phase
+def claim(sync, chunk, number):
+    """Claim ``chunk`` of phase ``number``: True for the one thread that gets it."""
+    return fetch_max(sync, CLAIMS + LINE * chunk, number) < number
 
 
 @nb.njit(**INNER)
@@ -125,11 +152,11 @@ def chunk_done(sync):
 
 
 @nb.njit(**INNER)
-def publish(sync, phase, chunks):
-    """The finisher starts phase ``phase + 1`` with ``chunks`` chunks (its inputs written
-    before this call are seen by every thread that sees the new phase number)."""
+def publish(sync, number, kind, chunks):
+    """The finisher of phase ``number`` starts the next, of ``kind`` with ``chunks`` chunks
+    (its inputs written before this call are seen by every thread that sees the new word)."""
     exchange(sync, TARGET, load(sync, TARGET) + chunks)
-    exchange(sync, GEN, phase + 1)
+    exchange(sync, GEN, phase_word(number + 1, kind, chunks))
 
 
 @nb.njit(**INNER)
@@ -140,17 +167,24 @@ def dismiss(sync):
 
 @nb.njit(**INNER)
 def wait(sync, seen):
-    """Spin until the phase number differs from ``seen``; returns it (≤ 0: dismissed)."""
+    """Spin until the phase word differs from ``seen``; returns it (< 0: dismissed)."""
     while True:
-        phase = load(sync, GEN)
-        if phase != seen:
-            return phase
+        word = load(sync, GEN)
+        if word != seen:
+            return word
         spin_pause()
 
 
-@nb.njit(**INNER)
-def own_range(w, threads, chunks):
-    """The chunks worker ``w`` runs first: [lo, hi)."""
+@nb.njit(inline="always", **INNER)
+def nth_chunk(w, i, threads, chunks):
+    """The ``i``-th chunk worker ``w`` tries to claim: its own share [lo, hi) first, in
+    order, then the others' from the far end (where their owners come last)."""
     per = -(-chunks // threads)
     lo = min(chunks, w * per)
-    return lo, min(chunks, lo + per)
+    hi = min(chunks, lo + per)
+    mine = hi - lo
+    if i < mine:
+        return lo + i
+    if i - mine < chunks - hi:
+        return chunks - 1 - (i - mine)
+    return lo - 1 - (i - mine - (chunks - hi))
