@@ -1,14 +1,15 @@
 """Serial twins of the parallel kernels of the step, for scenes that run on one thread.
 
 ``advance`` and ``rebuild`` are numba ``parallel=True`` functions: on one thread their loops
-still go through numba's parallel machinery (a scheduler call and a barrier per loop), and compiling that machinery is most of a cold first call
-(docs/architecture.md, "How the kernels are compiled"). The twins here are the same Python
-functions compiled without ``parallel`` — ``prange`` is then ``range`` — and the twin of
-``advance`` calls the twin of ``rebuild``. Same code, same order of every sum: the
-trajectories are bitwise those of the parallel kernels on any thread count
-(tests/test_specialised_paths.py). The simulation picks them when its calls run on one
-thread (``Simulation.serial_kernels()``, spheropoly/simulation/reading.py), so a small scene or a sweep's
-one-thread worker compiles only these.
+still go through numba's parallel machinery (a scheduler call and a barrier per loop), and
+compiling that machinery is most of a cold first call (docs/architecture.md, "How the
+kernels are compiled"). The twins here are the same Python functions compiled without
+``parallel`` — ``prange`` is then ``range`` — and the twin of ``advance`` calls the twin of
+``rebuild``. Same code, same order of every sum: the trajectories are bitwise those of the
+parallel kernels on any thread count (tests/test_specialised_paths.py). The simulation picks
+them when its calls run on one thread (``Simulation.serial_kernels()``,
+spheropoly/simulation/reading.py), so a small scene or a sweep's one-thread worker compiles
+only these.
 
 Each twin is a copy of the function object with its own name (so numba's cache keeps its
 entries apart from the parallel kernel's) and its own globals, in which the callees are
