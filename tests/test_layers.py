@@ -101,8 +101,9 @@ def test_kernels_use_only_numba_and_numpy():
     # the package file also keeps numba's compile cache in order (a locator, a file lock)
     cache_helpers = {"contextlib", "fcntl", "hashlib", "os", "pathlib", "tempfile"}
     for path in (PACKAGE / "kernels").glob("*.py"):
-        # (collections: the named tuples of the kernels' arguments, kernels/records.py)
-        allowed = {"numba", "numpy", "math", "collections"} | (
+        # (collections: the named tuples of the kernels' arguments, kernels/records.py;
+        # llvmlite: numba's own code generator, for the team's atomics, kernels/team.py)
+        allowed = {"numba", "numpy", "math", "collections", "llvmlite"} | (
             cache_helpers if path.name == "__init__.py" else set())
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
