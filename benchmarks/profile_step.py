@@ -18,7 +18,9 @@ memory, with the sample counts).
 
 Scenes: ``gas`` (benchmarks/peers' hexagon gas, the scene of the hexagon target against
 LAMMPS), ``settled-disk``, ``settled-hexagon``, ``settled-cow`` (the benchmark scene,
-2000 grains dropped and settled to t = 6). Writes ``OUT.md`` and ``OUT.json``.
+2000 grains dropped and settled to t = 6), ``falling-disk`` (the same 2000 disks from their
+loose lattice, falling: the free fall of benchmarks/roofline.py; use ``--steps 4000``, the
+roofline's count, before they land). Writes ``OUT.md`` and ``OUT.json``.
 """
 
 import os
@@ -42,7 +44,7 @@ from pathlib import Path  # noqa: E402
 import numba  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
-SCENES = ("gas", "settled-disk", "settled-hexagon", "settled-cow")
+SCENES = ("gas", "settled-disk", "settled-hexagon", "settled-cow", "falling-disk")
 
 
 def build(scene, threads):
@@ -56,6 +58,9 @@ def build(scene, threads):
 
         lammps_hexagons.build()[0].run(steps=20)  # compiled for the timed scene's types
         sim = lammps_hexagons.build()[0]
+    elif scene == "falling-disk":  # benchmarks/roofline.py's free fall: the loose lattice
+        settle_scene("disk", n=200, threads=threads).run(steps=20)
+        sim = settle_scene("disk", n=2000, threads=threads)
     else:
         sim = settle_scene(scene.split("-")[1], n=2000, threads=threads)
         sim.run(until=6.0)
