@@ -92,9 +92,7 @@ def team_arrays(threads):
 @nb.njit(inline="always", **INNER)
 def _chunks(items, block, threads):
     """Chunks of a phase over ``items``: ≥ 1, each ≥ ``block`` items where there are enough,
-    at most CHUNKS_PER_WORKER per thread (one thread: one chunk, nothing to hand on)."""
-    if threads == 1:
-        return 1
+    at most CHUNKS_PER_WORKER per thread."""
     return max(1, min(team.CHUNKS_PER_WORKER * threads, -(-items // block)))
 
 
@@ -273,32 +271,39 @@ def _after_grains(chunks, steps, compute_only, resume, run, grains, shapes, list
 
 
 @nb.njit(**INNER)
-def _worker(w, steps, compute_only, resume, run, grains, shapes, walls, laws, lists, work,
+def _solo(w, steps, compute_only, resume, run, grains, shapes, walls, laws, lists, work,
+          exits, tally):
+    """A team of one (the serial twin's, kernels/serial.py): the phases and the serial parts
+    as plain code in their order, without claims (the team's loop over phases, run by one
+    thread, was 8–10 % slower: benchmarks/sittings/2026-12-22-amd-7/README.md)."""
+    ctl = work.ctl
+    grains_next = ctl[C_PHASE] == PH_GRAINS
+    while True:
+        if grains_next:
+            grain_chunk(0, grains.pos.shape[0], 0, ctl[C_POST] != 0, ctl[C_PRE] != 0,
+                        compute_only, run, grains, shapes, lists, work, exits, tally,
+                        work.part)
+            ctl[C_CHUNKS] = 1
+            action = _after_grains(1, steps, compute_only, resume, run, grains, shapes, lists,
+                                   work, exits, tally)
+            if action != GO:
+                ctl[C_ACTION] = action
+                return
+        ctl[C_CHUNKS] = 1
+        work.part[0, P_DEEPEST] = pair_forces(0, lists.counts[0], lists, grains, shapes, walls,
+                                              laws, work.consts, work.pair_out)
+        _after_forces(steps, run, grains, work)
+        grains_next = True
+
+
+@nb.njit(**INNER)
+def _member(w, steps, compute_only, resume, run, grains, shapes, walls, laws, lists, work,
             exits, tally):
     """Team member ``w``: runs chunks of each phase — its own first, then any still
     unclaimed (kernels.team.nth_chunk) — until the team is dismissed (kernels/team.py); the
-    finisher of a phase runs the serial part after it. A team of one runs the phases and
-    serial parts in order, without claims."""
+    finisher of a phase runs the serial part after it."""
     sync, ctl = work.sync, work.ctl
     threads = run.threads
-    if threads == 1:
-        # the phases in their order, as plain code: grains (if the call starts with them),
-        # then forces and grains in turn
-        grains_next = ctl[C_PHASE] == PH_GRAINS
-        while True:
-            if grains_next:
-                grain_chunk(0, grains.pos.shape[0], 0, ctl[C_POST] != 0, ctl[C_PRE] != 0,
-                            compute_only, run, grains, shapes, lists, work, exits, tally,
-                            work.part)
-                action = _after_grains(1, steps, compute_only, resume, run, grains, shapes,
-                                       lists, work, exits, tally)
-                if action != GO:
-                    ctl[C_ACTION] = action
-                    return
-            work.part[0, P_DEEPEST] = pair_forces(0, lists.counts[0], lists, grains, shapes,
-                                                  walls, laws, work.consts, work.pair_out)
-            _after_forces(steps, run, grains, work)
-            grains_next = True
     seen = 0
     while True:
         word = team.wait(sync, seen)
@@ -407,7 +412,7 @@ def advance(run, grains, shapes, walls, laws, lists, staging, work, exits, tally
         if action == GO:
             team.start(sync, ctl[C_PHASE], ctl[C_CHUNKS])
             for w in nb.prange(threads):
-                _worker(w, steps, compute_only, resume, run, grains, shapes, walls, laws,
+                _member(w, steps, compute_only, resume, run, grains, shapes, walls, laws,
                         lists, work, exits, tally)
             action = ctl[C_ACTION]
         if action == RETURN:

@@ -50,5 +50,5 @@ def _twin(kernel, name, inner=False, **callees):
 
 
 rebuild = _twin(broadphase.rebuild, "rebuild_serial", inner=True)
-# its team is one thread (kernels/team.py): the same chunks and serial parts, in order
-advance = _twin(integrate.advance, "advance_serial", rebuild=rebuild)
+# its team is one thread, whose member runs the phases in order without claims
+advance = _twin(integrate.advance, "advance_serial", rebuild=rebuild, _member=integrate._solo)
