@@ -6,6 +6,7 @@ test, not hang the suite.
 """
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -14,6 +15,9 @@ import numpy as np
 import pytest
 
 TIMEOUT = 600  # s; a run takes seconds (most of it compiling)
+# the children may run two numba threads on a one-core machine too (the team's arrays are
+# sized for NUMBA_NUM_THREADS)
+ENV = dict(os.environ, NUMBA_NUM_THREADS="2")
 
 # a synthetic kernel on the team's primitives: phases of random chunk counts, kinds
 # alternating by a rule of the finisher's, each chunk spinning for a random time so that the
@@ -77,7 +81,7 @@ PROTOCOL = textwrap.dedent("""
 def _protocol(threads, numba_threads, phases, seed):
     out = subprocess.run([sys.executable, "-c", PROTOCOL, str(threads), str(numba_threads),
                           str(phases), str(seed)], capture_output=True, text=True,
-                         timeout=TIMEOUT, check=True)
+                         timeout=TIMEOUT, check=True, env=ENV)
     return json.loads(out.stdout)
 
 
@@ -130,7 +134,7 @@ SERIALISED = textwrap.dedent("""
 def _digest(team, numba_threads, serial_twins):
     out = subprocess.run([sys.executable, "-c", SERIALISED, str(team), str(numba_threads),
                           str(int(serial_twins))], capture_output=True, text=True,
-                         timeout=TIMEOUT, check=True)
+                         timeout=TIMEOUT, check=True, env=ENV)
     return [s.strip() for s in out.stdout.strip().split("|")]
 
 
