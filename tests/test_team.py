@@ -112,15 +112,12 @@ SERIALISED = textwrap.dedent("""
     import numpy as np
     from spheropoly.bench import settle_scene
     from spheropoly.kernels import records as R
-    from spheropoly.simulation import stepping
 
     team, numba_threads, serial_twins = map(int, sys.argv[1:4])
     sim = settle_scene("hexagon", n=120, width=30.0, seed=3, threads=numba_threads)
     sim.serial_twins = bool(serial_twins)
-    real_run = R.Run
-    stepping.R = type(R)("records_shim")
-    stepping.R.__dict__.update({k: getattr(R, k) for k in dir(R) if not k.startswith("__")})
-    stepping.R.Run = lambda **kw: real_run(**dict(kw, threads=team))
+    real_run = R.Run  # (this child process only) every call's Run asks for a team of `team`
+    R.Run = lambda **kw: real_run(**dict(kw, threads=team))
     sim.run(steps=3000)
     h = hashlib.sha1()
     for a in (sim.positions, sim.angles, sim.velocities, sim.omegas):

@@ -19,10 +19,11 @@ One step, in order:
 
 Steps 4 and 1 of consecutive steps are one phase over grains (kernels.grain_step.grain_chunk),
 3 the other. The phases run on a team of threads that stays together for the whole call
-(kernels/team.py): one parallel region per call, not two per step — a region costs ~3–5 µs
-of thread wake-up and join on this host's two cores (benchmarks/barrier.py), a tenth of a
-small step. The serial parts 2 and 5 are run by the thread that finishes a phase's last
-chunk, while the others wait; a list build ends the region (the build has parallel loops of
+(kernels/team.py): one parallel region per call, not two per step — a region's thread
+wake-up and join cost several µs on this host's two cores
+(benchmarks/sittings/2026-12-22-amd-6/barrier_1.md, written by benchmarks/barrier.py).
+The serial parts 2 and 5 are run by the thread that finishes a phase's last chunk, while
+the others wait; a list build ends the region (the build has parallel loops of
 its own, kernels.broadphase.rebuild) and the next opens after it, once per build. The next
 step is not started when the pair phase saw an overlap beyond its allowed depth (a grain
 will be flagged: the call stops with the state of the flagged step).
@@ -120,7 +121,7 @@ def _set_grains(n, threads, ctl):
 
 
 @nb.njit(inline="always", **INNER)
-def _after_forces(steps, run, grains, work):
+def _after_forces(chunks, steps, run, grains, work):
     """Serial part after the pair phase: the next grain phase finishes this step and, if
     another follows in this call, starts it — unless a pair overlaps beyond its allowed depth:
     then a grain will be flagged, and the call must stop with the state of this step, not a
@@ -128,7 +129,7 @@ def _after_forces(steps, run, grains, work):
     that stop leaves the other grains started on the next step; the state is lost anyway)."""
     ctl, part = work.ctl, work.part
     deepest = 0.0
-    for c in range(ctl[C_CHUNKS]):
+    for c in range(chunks):
         deepest = max(deepest, part[c, P_DEEPEST])
     ctl[C_POST] = 1
     ctl[C_PRE] = 1 if (ctl[C_DONE] + 1 < steps and deepest <= 1.0) else 0
@@ -273,9 +274,10 @@ def _after_grains(chunks, steps, compute_only, resume, run, grains, shapes, list
 @nb.njit(**INNER)
 def _solo(w, steps, compute_only, resume, run, grains, shapes, walls, laws, lists, work,
           exits, tally):
-    """A team of one (the serial twin's, kernels/serial.py): the phases and the serial parts
-    as plain code in their order, without claims (the team's loop over phases, run by one
-    thread, was 8–10 % slower: benchmarks/sittings/2026-12-22-amd-7/README.md)."""
+    """A team of one (the serial twin's, kernels/serial.py; ``w`` is unused, the signature is
+    :func:`_member`'s): the phases and the serial parts as plain code in their order, each
+    phase one chunk, without claims (the team's loop over phases, run by one thread, was
+    1.08× the step: benchmarks/sittings/2026-12-22-amd-7/compare_team_gas_1thread.txt)."""
     ctl = work.ctl
     grains_next = ctl[C_PHASE] == PH_GRAINS
     while True:
@@ -283,16 +285,14 @@ def _solo(w, steps, compute_only, resume, run, grains, shapes, walls, laws, list
             grain_chunk(0, grains.pos.shape[0], 0, ctl[C_POST] != 0, ctl[C_PRE] != 0,
                         compute_only, run, grains, shapes, lists, work, exits, tally,
                         work.part)
-            ctl[C_CHUNKS] = 1
             action = _after_grains(1, steps, compute_only, resume, run, grains, shapes, lists,
                                    work, exits, tally)
             if action != GO:
                 ctl[C_ACTION] = action
                 return
-        ctl[C_CHUNKS] = 1
         work.part[0, P_DEEPEST] = pair_forces(0, lists.counts[0], lists, grains, shapes, walls,
                                               laws, work.consts, work.pair_out)
-        _after_forces(steps, run, grains, work)
+        _after_forces(1, steps, run, grains, work)
         grains_next = True
 
 
@@ -339,7 +339,7 @@ def _member(w, steps, compute_only, resume, run, grains, shapes, walls, laws, li
                 work.part[c, P_DEEPEST] = pair_forces(p0, p1, lists, grains, shapes, walls,
                                                       laws, work.consts, work.pair_out)
                 if team.chunk_done(sync):
-                    _after_forces(steps, run, grains, work)
+                    _after_forces(chunks, steps, run, grains, work)
                     team.publish(sync, phase, PH_GRAINS, ctl[C_CHUNKS])
                     break
 

@@ -1,11 +1,11 @@
 """A team of worker threads that stays together for a whole kernel call: phases of chunks.
 
 numba's ``prange`` opens a parallel region per loop: the OpenMP runtime wakes the worker
-threads and joins them again at its end, ~3–5 µs per region on this host's two cores
-(benchmarks/barrier.py; a step had two regions), which is a tenth of a small step. The step
-loop of kernels/integrate.py instead opens one region per call, ``for w in prange(threads)``,
-and its threads run the steps' phases (the pair forces, the per-grain pass) side by side,
-meeting at the end of each phase as LAMMPS's ranks do.
+threads and joins them again at its end, several µs per region on this host's two cores
+(benchmarks/sittings/2026-12-22-amd-6/barrier_1.md, written by benchmarks/barrier.py; a step
+had two regions). The step loop of kernels/integrate.py instead opens one region per call,
+``for w in prange(threads)``, and its threads run the steps' phases (the pair forces, the
+per-grain pass) side by side, meeting at the end of each phase as LAMMPS's ranks do.
 
 A phase is cut into chunks (ranges of pairs or grains). Each chunk is *claimed* before it is
 run: ``claim(sync, c, phase)`` raises the chunk's claim stamp to the phase's number with one
@@ -13,8 +13,8 @@ atomic maximum and succeeds for the one thread that raised it. A worker runs its
 first, then claims any chunk still unclaimed (a late thread's share goes to the one that is
 free). Every run chunk is counted on one cumulative counter; the thread whose count ends the
 phase (the *finisher*) does the serial work between phases (events, the rebuild decision,
-the next phase's set-up) and *publishes* the next phase by raising the phase number; the
-other threads spin until it moves.
+the next phase's set-up) and *publishes* the next phase's word (number, kind, chunk count);
+the other threads spin until it changes.
 
 No thread ever waits for a chunk that nobody has claimed, only for chunks being run by a
 thread that is running, and for the finisher: the protocol cannot deadlock even if numba ran
